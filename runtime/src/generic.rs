@@ -1,0 +1,1 @@
+//! Generic dynamics: Featherstone's algorithms run on the model description at run time.

@@ -1,0 +1,8 @@
+//! Runtime: the trait through which everything sees a model's dynamics, and the generic
+//! (run-time, Featherstone) implementation of it.
+
+pub mod dynamics;
+pub mod generic;
+
+pub use dynamics::{Dynamics, Loads};
+pub use generic::GenericDynamics;
