@@ -1,1 +1,25 @@
-fn main() {}
+//! Runs the generator on every model file in model/ and writes their code to OUT_DIR.
+
+use std::path::Path;
+
+fn main() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../model");
+    println!("cargo:rerun-if-changed={}", dir.display());
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .expect("model/ exists")
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "yaml"))
+        .collect();
+    files.sort();
+    let mut out = String::new();
+    for file in &files {
+        println!("cargo:rerun-if-changed={}", file.display());
+        let model = stance_model::Model::load(file).unwrap_or_else(|e| panic!("\n{e}\n"));
+        out.push_str(&stance_codegen::generate(&model).source);
+    }
+    let dest = Path::new(&std::env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("models.rs");
+    let tmp = dest.with_extension("rs.tmp");
+    std::fs::write(&tmp, out).expect("write generated code");
+    std::fs::rename(&tmp, &dest).expect("move generated code into place");
+}

@@ -59,9 +59,21 @@ impl std::error::Error for ModelError {}
 /// serde_yaml keeps no spans after deserialisation, so this scans the text: the first
 /// `name: <item>` line after the line that opens the section.
 pub fn locate(text: &str, section: &str, name: &str) -> Option<usize> {
+    locate_all(text, section, "name", name).first().copied()
+}
+
+/// Every 1-based line of a section on which an item's `key: value` opens the item (or
+/// sits on its own line inside it), in file order; e.g. the second entry is where a
+/// duplicate name is declared again. Column-0 comments do not end the section.
+pub fn locate_all(text: &str, section: &str, key: &str, value: &str) -> Vec<usize> {
     let mut in_section = false;
+    let mut found = vec![];
+    let prefix = format!("{key}:");
     for (i, line) in text.lines().enumerate() {
         let trimmed = line.trim_start();
+        if trimmed.starts_with('#') {
+            continue;
+        }
         if !line.starts_with(' ') && !line.starts_with('-') && trimmed.contains(':') {
             in_section = trimmed.starts_with(&format!("{section}:"));
             continue;
@@ -71,13 +83,13 @@ pub fn locate(text: &str, section: &str, name: &str) -> Option<usize> {
         }
         let body = trimmed.trim_start_matches('-').trim_start();
         let body = body.trim_start_matches('{').trim_start();
-        if let Some(rest) = body.strip_prefix("name:") {
-            let value = rest.split([',', '#', '}']).next().unwrap_or("").trim();
-            let value = value.trim_matches(|c| c == '"' || c == '\'');
-            if value == name {
-                return Some(i + 1);
+        if let Some(rest) = body.strip_prefix(prefix.as_str()) {
+            let v = rest.split([',', '#', '}']).next().unwrap_or("").trim();
+            let v = v.trim_matches(|c| c == '"' || c == '\'');
+            if v == value {
+                found.push(i + 1);
             }
         }
     }
-    None
+    found
 }

@@ -67,3 +67,21 @@ pub trait Dynamics: Send + Sync {
     /// (kinetic, potential) energy in J; potential is zero at z = 0 for the model's gravity.
     fn energy(&self, ws: &mut Self::Workspace, q: &[f64], u: &[f64]) -> (f64, f64);
 }
+
+pub use stance_model::AxisKind;
+
+/// One row of a generated model's info table: what a state index means.
+#[derive(Debug, Clone, Copy)]
+pub struct CoordinateInfo {
+    pub index: usize,
+    pub name: &'static str,
+    /// The joint the axis belongs to.
+    pub joint: &'static str,
+    /// Position of the axis within its joint.
+    pub axis_index: usize,
+    pub kind: AxisKind,
+    /// Unit axis in the link frame.
+    pub axis: [f64; 3],
+    /// What a positive value means.
+    pub positive: &'static str,
+}

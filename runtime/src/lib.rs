@@ -4,5 +4,5 @@
 pub mod dynamics;
 pub mod generic;
 
-pub use dynamics::{Dynamics, Loads};
+pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
 pub use generic::GenericDynamics;

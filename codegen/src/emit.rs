@@ -1,0 +1,527 @@
+//! Rust emitter: turns the symbolic formulation of one model into a formatted module
+//! with flattened functions, each headed by its operation count, and an info table.
+
+use crate::expr::{self, count, node, schedule, Expr, Input, Node, OpCount};
+use crate::formulation::{self as f, Values};
+use proc_macro2::{Ident, Literal, Span, TokenStream};
+use quote::{format_ident, quote};
+use stance_model::{AxisKind, Model};
+use std::collections::HashMap;
+
+/// Which numbers become literals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// Masses, inertias and lengths folded into the code as literals.
+    Folded,
+    /// Masses, inertias and lengths read from a parameter slice at run time.
+    Param,
+}
+
+/// One emitted function's name and operation count.
+#[derive(Debug, Clone)]
+pub struct FunctionReport {
+    pub variant: Variant,
+    pub name: &'static str,
+    pub ops: OpCount,
+}
+
+/// The generated source of one model and what each function costs.
+pub struct Generated {
+    pub source: String,
+    pub report: Vec<FunctionReport>,
+}
+
+/// Module name (snake case) and type name (CamelCase) for a model name.
+pub fn names(model: &Model) -> (String, String) {
+    let snake: String = model
+        .name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let snake = if snake.starts_with(|c: char| c.is_ascii_digit()) {
+        format!("m_{snake}")
+    } else {
+        snake
+    };
+    let camel = snake
+        .split('_')
+        .filter(|s| !s.is_empty())
+        .map(|s| s[..1].to_uppercase() + &s[1..])
+        .collect();
+    (snake, camel)
+}
+
+fn input_tokens(i: Input) -> TokenStream {
+    let (name, k) = match i {
+        Input::Q(k) => ("q", k),
+        Input::U(k) => ("u", k),
+        Input::Tau(k) => ("tau", k),
+        Input::Qdd(k) => ("qdd", k),
+        Input::Wrench(k) => ("w", k),
+        Input::Param(k) => ("p", k),
+    };
+    let name = Ident::new(name, Span::call_site());
+    let k = Literal::usize_unsuffixed(k as usize);
+    quote!(#name[#k])
+}
+
+fn literal(v: f64) -> TokenStream {
+    let lit = Literal::f64_unsuffixed(v.abs());
+    if v.is_sign_negative() && v != 0.0 {
+        quote!((-#lit))
+    } else {
+        quote!(#lit)
+    }
+}
+
+/// Straight-line body computing `outputs`: one `let` per operation, then the stores.
+struct Body {
+    tokens: TokenStream,
+    names: HashMap<Expr, TokenStream>,
+    ops: OpCount,
+}
+
+impl Body {
+    fn new(outputs: &[Expr]) -> Body {
+        let order = schedule(outputs);
+        let ops = count(&order);
+        let mut names: HashMap<Expr, TokenStream> = HashMap::new();
+        let mut tokens = TokenStream::new();
+        for (k, &e) in order.iter().enumerate() {
+            let n = node(e);
+            let ident = match n {
+                Node::Sin(a) | Node::Cos(a) if matches!(node(a), Node::Input(Input::Q(_))) => {
+                    let Node::Input(Input::Q(j)) = node(a) else {
+                        unreachable!()
+                    };
+                    format_ident!(
+                        "{}_q{}",
+                        if matches!(n, Node::Sin(_)) {
+                            "sin"
+                        } else {
+                            "cos"
+                        },
+                        j
+                    )
+                }
+                _ => format_ident!("t{}", k),
+            };
+            let r = |x: Expr| operand(x, &names);
+            let value = match n {
+                Node::Add(a, b) => {
+                    let (a, b) = (r(a), r(b));
+                    quote!(#a + #b)
+                }
+                Node::Sub(a, b) => {
+                    let (a, b) = (r(a), r(b));
+                    quote!(#a - #b)
+                }
+                Node::Mul(a, b) => {
+                    let (a, b) = (r(a), r(b));
+                    quote!(#a * #b)
+                }
+                Node::Div(a, b) => {
+                    let (a, b) = (r(a), r(b));
+                    quote!(#a / #b)
+                }
+                Node::Neg(a) => {
+                    let a = r(a);
+                    quote!(-#a)
+                }
+                Node::Sin(a) => {
+                    let a = r(a);
+                    quote!(#a.sin())
+                }
+                Node::Cos(a) => {
+                    let a = r(a);
+                    quote!(#a.cos())
+                }
+                Node::Const(_) | Node::Input(_) => unreachable!("leaves are not scheduled"),
+            };
+            tokens.extend(quote!(let #ident = #value;));
+            names.insert(e, quote!(#ident));
+        }
+        Body { tokens, names, ops }
+    }
+
+    fn value(&self, e: Expr) -> TokenStream {
+        operand(e, &self.names)
+    }
+
+    fn stores(&mut self, target: &str, values: &[Expr]) {
+        let t = Ident::new(target, Span::call_site());
+        for (k, &e) in values.iter().enumerate() {
+            let v = self.value(e);
+            let k = Literal::usize_unsuffixed(k);
+            self.tokens.extend(quote!(#t[#k] = #v;));
+        }
+    }
+}
+
+fn operand(e: Expr, names: &HashMap<Expr, TokenStream>) -> TokenStream {
+    match node(e) {
+        Node::Const(b) => literal(f64::from_bits(b)),
+        Node::Input(i) => input_tokens(i),
+        _ => names[&e].clone(),
+    }
+}
+
+fn inputs(kind: fn(u32) -> Input, n: usize) -> Vec<Expr> {
+    (0..n as u32).map(|k| Expr::input(kind(k))).collect()
+}
+
+/// Symbolic inputs of one model.
+struct Symbols {
+    q: Vec<Expr>,
+    u: Vec<Expr>,
+    tau: Vec<Expr>,
+    qdd: Vec<Expr>,
+    w: Vec<Expr>,
+}
+
+impl Symbols {
+    fn new(model: &Model) -> Symbols {
+        let n = model.nq();
+        Symbols {
+            q: inputs(Input::Q, n),
+            u: inputs(Input::U, n),
+            tau: inputs(Input::Tau, n),
+            qdd: inputs(Input::Qdd, n),
+            w: inputs(Input::Wrench, 6 * model.segments.len()),
+        }
+    }
+}
+
+/// A function's signature pieces in one place, for the folded and param flavours.
+struct Signature {
+    name: &'static str,
+    doc: &'static str,
+    args: TokenStream,
+}
+
+fn function(
+    variant: Variant,
+    sig: &Signature,
+    body: Body,
+    ret: TokenStream,
+    report: &mut Vec<FunctionReport>,
+) -> TokenStream {
+    let name = Ident::new(sig.name, Span::call_site());
+    let doc = sig.doc;
+    let ops = format!(" Operation count: {}.", body.ops);
+    report.push(FunctionReport {
+        variant,
+        name: sig.name,
+        ops: body.ops,
+    });
+    let param = match variant {
+        Variant::Folded => quote!(),
+        Variant::Param => quote!(p: &[f64; NPARAM],),
+    };
+    let args = &sig.args;
+    let tokens = body.tokens;
+    quote! {
+        #[doc = #doc]
+        #[doc = ""]
+        #[doc = #ops]
+        #[allow(unused_variables)]
+        #[inline(never)]
+        pub fn #name(#param #args) #ret { #tokens }
+    }
+}
+
+fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) -> TokenStream {
+    expr::reset();
+    let s = Symbols::new(model);
+    let vals = match variant {
+        Variant::Folded => Values::<Expr>::folded(model),
+        Variant::Param => Values::<Expr>::parametric(model),
+    };
+    let mut out = TokenStream::new();
+    let mut emit = |sig: Signature,
+                    outputs: Vec<(&str, Vec<Expr>)>,
+                    ret: Option<(Expr, Expr)>,
+                    out: &mut TokenStream| {
+        let mut all: Vec<Expr> = outputs
+            .iter()
+            .flat_map(|(_, v)| v.iter().copied())
+            .collect();
+        all.extend(ret.iter().flat_map(|&(a, b)| [a, b]));
+        let mut body = Body::new(&all);
+        for (target, values) in &outputs {
+            body.stores(target, values);
+        }
+        let ret_ty = match ret {
+            Some((a, b)) => {
+                let (a, b) = (body.value(a), body.value(b));
+                body.tokens.extend(quote!((#a, #b)));
+                quote!(-> (f64, f64))
+            }
+            None => quote!(),
+        };
+        out.extend(function(variant, &sig, body, ret_ty, report));
+    };
+    let tf = f::transforms(model, &vals, &s.q);
+    emit(
+        Signature {
+            name: "mass_matrix",
+            doc: " Mass matrix M(q), NQ x NQ row-major.",
+            args: quote!(q: &[f64; NQ], m: &mut [f64; NQ * NQ]),
+        },
+        vec![("m", f::mass_matrix(model, &vals, &tf))],
+        None,
+        &mut out,
+    );
+    let bias = f::inverse_dynamics(model, &vals, &tf, &s.u, None, None).tau;
+    emit(
+        Signature {
+            name: "bias",
+            doc: " Coriolis, centrifugal and gravity forces: M qdd + bias = tau + Q_ext.",
+            args: quote!(q: &[f64; NQ], u: &[f64; NQ], bias: &mut [f64; NQ]),
+        },
+        vec![("bias", bias)],
+        None,
+        &mut out,
+    );
+    let qdd = f::forward_dynamics(model, &vals, &s.q, &s.u, &s.tau, &s.w);
+    emit(
+        Signature {
+            name: "forward_dynamics",
+            doc: " Accelerations from generalized forces `tau` and segment wrenches `w` (6 per segment: force, moment about the origin, segment frame).",
+            args: quote!(q: &[f64; NQ], u: &[f64; NQ], tau: &[f64; NQ], w: &[f64; 6 * NSEGMENT], qdd: &mut [f64; NQ]),
+        },
+        vec![("qdd", qdd)],
+        None,
+        &mut out,
+    );
+    let loads = f::reaction_loads(model, &vals, &s.q, &s.u, &s.qdd, &s.w);
+    emit(
+        Signature {
+            name: "reaction_loads",
+            doc: " Per segment: force then moment its joint transmits from the parent, segment frame at the joint centre.",
+            args: quote!(q: &[f64; NQ], u: &[f64; NQ], qdd: &[f64; NQ], w: &[f64; 6 * NSEGMENT], loads: &mut [f64; 6 * NSEGMENT]),
+        },
+        vec![("loads", loads)],
+        None,
+        &mut out,
+    );
+    let poses = f::segment_poses(model, &vals, &s.q);
+    emit(
+        Signature {
+            name: "segment_poses",
+            doc: " Per segment: world-from-segment rotation (row-major 9) then origin (3).",
+            args: quote!(q: &[f64; NQ], poses: &mut [f64; 12 * NSEGMENT]),
+        },
+        vec![("poses", poses)],
+        None,
+        &mut out,
+    );
+    let (pos, vel) = f::contact_points(model, &vals, &s.q, &s.u);
+    emit(
+        Signature {
+            name: "contact_points",
+            doc: " World position and velocity of every contact point (3 each).",
+            args: quote!(q: &[f64; NQ], u: &[f64; NQ], pos: &mut [f64; 3 * NCONTACT], vel: &mut [f64; 3 * NCONTACT]),
+        },
+        vec![("pos", pos), ("vel", vel)],
+        None,
+        &mut out,
+    );
+    let (t, v) = f::energy(model, &vals, &s.q, &s.u);
+    emit(
+        Signature {
+            name: "energy",
+            doc: " (kinetic, potential) energy, J.",
+            args: quote!(q: &[f64; NQ], u: &[f64; NQ]),
+        },
+        vec![],
+        Some((t, v)),
+        &mut out,
+    );
+    expr::reset();
+    out
+}
+
+fn info_table(model: &Model) -> TokenStream {
+    let rows = model.coordinates.iter().enumerate().map(|(i, c)| {
+        let name = &c.name;
+        let joint = &model.joints[c.joint].name;
+        let axis_index = c.axis_index;
+        let kind = match c.kind {
+            AxisKind::Revolute => quote!(stance_runtime::AxisKind::Revolute),
+            AxisKind::Prismatic => quote!(stance_runtime::AxisKind::Prismatic),
+        };
+        let [x, y, z] = [c.axis[0], c.axis[1], c.axis[2]].map(literal);
+        let positive = &c.positive;
+        quote!(stance_runtime::CoordinateInfo { index: #i, name: #name, joint: #joint, axis_index: #axis_index, kind: #kind, axis: [#x, #y, #z], positive: #positive })
+    });
+    quote!(pub const COORDINATES: [stance_runtime::CoordinateInfo; NQ] = [#(#rows),*];)
+}
+
+fn dynamics_impl(ty: TokenStream, module: TokenStream, param: TokenStream) -> TokenStream {
+    quote! {
+        impl stance_runtime::Dynamics for #ty {
+            type Workspace = ();
+            fn sizes(&self) -> stance_model::Sizes { SIZES }
+            fn workspace(&self) {}
+            fn mass_matrix(&self, _: &mut (), q: &[f64], m: &mut [f64]) {
+                #module::mass_matrix(#param fixed(q), fixed_mut(m))
+            }
+            fn bias(&self, _: &mut (), q: &[f64], u: &[f64], bias: &mut [f64]) {
+                #module::bias(#param fixed(q), fixed(u), fixed_mut(bias))
+            }
+            fn forward_dynamics(&self, _: &mut (), q: &[f64], u: &[f64], tau: &[f64], w: &[f64], qdd: &mut [f64]) {
+                #module::forward_dynamics(#param fixed(q), fixed(u), fixed(tau), fixed(w), fixed_mut(qdd))
+            }
+            fn reaction_loads(&self, _: &mut (), q: &[f64], u: &[f64], qdd: &[f64], w: &[f64], loads: &mut [f64]) {
+                #module::reaction_loads(#param fixed(q), fixed(u), fixed(qdd), fixed(w), fixed_mut(loads))
+            }
+            fn segment_poses(&self, _: &mut (), q: &[f64], poses: &mut [f64]) {
+                #module::segment_poses(#param fixed(q), fixed_mut(poses))
+            }
+            fn contact_points(&self, _: &mut (), q: &[f64], u: &[f64], pos: &mut [f64], vel: &mut [f64]) {
+                #module::contact_points(#param fixed(q), fixed(u), fixed_mut(pos), fixed_mut(vel))
+            }
+            fn energy(&self, _: &mut (), q: &[f64], u: &[f64]) -> (f64, f64) {
+                #module::energy(#param fixed(q), fixed(u))
+            }
+        }
+    }
+}
+
+/// Generates the module for one model: sizes, info table, folded and param functions,
+/// and the two types that implement `stance_runtime::Dynamics`.
+pub fn generate(model: &Model) -> Generated {
+    let (snake, camel) = names(model);
+    let module = Ident::new(&snake, Span::call_site());
+    let alias = Ident::new(&camel, Span::call_site());
+    let sizes = model.sizes();
+    let (nq, nseg, nlink, nmus, ncon, nfr) = (
+        sizes.nq,
+        sizes.nsegment,
+        sizes.nlink,
+        sizes.nmuscle,
+        sizes.ncontact,
+        sizes.nframe,
+    );
+    let nparam = model.parameter_count();
+    let mut report = vec![];
+    let folded = functions(model, Variant::Folded, &mut report);
+    let param = functions(model, Variant::Param, &mut report);
+    let table = info_table(model);
+    let segment_names = model.segments.iter().map(|s| s.name.as_str());
+    let contact_names = model.contact_points.iter().map(|c| c.name.as_str());
+    let name = &model.name;
+    let folded_impl = dynamics_impl(quote!(Folded), quote!(folded), quote!());
+    let param_impl = dynamics_impl(quote!(Param), quote!(param), quote!(&self.p,));
+    let tokens = quote! {
+        #[allow(clippy::all, clippy::pedantic, clippy::nursery, unused_parens)]
+        pub mod #module {
+            /// Model name in its file.
+            pub const NAME: &str = #name;
+            /// Generalized coordinates (= speeds).
+            pub const NQ: usize = #nq;
+            /// Segments, skeletal then wobbling.
+            pub const NSEGMENT: usize = #nseg;
+            /// Single-axis links of the kinematic tree.
+            pub const NLINK: usize = #nlink;
+            /// Muscles.
+            pub const NMUSCLE: usize = #nmus;
+            /// Contact points.
+            pub const NCONTACT: usize = #ncon;
+            /// Named output frames.
+            pub const NFRAME: usize = #nfr;
+            /// Entries of the parameter vector of the `Param` variant (`Model::parameters`).
+            pub const NPARAM: usize = #nparam;
+            pub const SIZES: stance_model::Sizes = stance_model::Sizes { nq: NQ, nsegment: NSEGMENT, nlink: NLINK, nmuscle: NMUSCLE, ncontact: NCONTACT, nframe: NFRAME };
+            /// Segment names, in segment order.
+            pub const SEGMENTS: [&str; NSEGMENT] = [#(#segment_names),*];
+            /// Contact point names, in contact order.
+            pub const CONTACTS: [&str; NCONTACT] = [#(#contact_names),*];
+            /// Every state index with its joint, axis and sign.
+            #table
+
+            fn fixed<const N: usize>(x: &[f64]) -> &[f64; N] {
+                x.try_into().unwrap_or_else(|_| panic!("expected {} values, got {}", N, x.len()))
+            }
+            fn fixed_mut<const N: usize>(x: &mut [f64]) -> &mut [f64; N] {
+                let len = x.len();
+                x.try_into().unwrap_or_else(|_| panic!("expected {} values, got {}", N, len))
+            }
+
+            /// Masses, inertias and lengths folded in as literals.
+            pub mod folded {
+                use super::*;
+                #folded
+            }
+            /// Masses, inertias and lengths read from `p` (layout of `Model::parameters`).
+            pub mod param {
+                use super::*;
+                #param
+            }
+
+            /// The model with its numbers folded into the code.
+            #[derive(Debug, Clone, Copy, Default)]
+            pub struct Folded;
+            #folded_impl
+
+            /// The same tree with masses, inertias and lengths as run-time parameters.
+            #[derive(Debug, Clone)]
+            pub struct Param { p: Box<[f64; NPARAM]> }
+            impl Param {
+                /// Takes the numbers of `model`, which must have this model's tree.
+                pub fn new(model: &stance_model::Model) -> Result<Param, String> {
+                    let same = model.nq() == NQ
+                        && model.segments.len() == NSEGMENT
+                        && model.contact_points.len() == NCONTACT
+                        && model.coordinates.iter().zip(COORDINATES.iter()).all(|(a, b)| a.name == b.name);
+                    if !same {
+                        return Err(format!("model '{}' does not have the tree of generated model '{}' (coordinates, segments and contact points must match)", model.name, NAME));
+                    }
+                    let p: Vec<f64> = model.parameters();
+                    let p: Box<[f64; NPARAM]> = p.into_boxed_slice().try_into().map_err(|_| "parameter count differs".to_string())?;
+                    Ok(Param { p })
+                }
+                pub fn parameters(&self) -> &[f64; NPARAM] { &self.p }
+            }
+            #param_impl
+        }
+        pub use #module::Folded as #alias;
+    };
+    let file: syn::File = syn::parse2(tokens).expect("the generator emits valid Rust");
+    let header = header(model, &report);
+    Generated {
+        source: format!("{header}{}", prettyplease::unparse(&file)),
+        report,
+    }
+}
+
+fn header(model: &Model, report: &[FunctionReport]) -> String {
+    let mut h = format!("// Generated by stance-codegen from model '{}' ({}). Do not edit: edit the model file and rebuild.\n", model.name, model.source);
+    h.push_str("//\n// State index | coordinate | joint | axis | positive means\n");
+    for (i, c) in model.coordinates.iter().enumerate() {
+        h.push_str(&format!(
+            "// {:>3} | {} | {} | {:?} [{:.4}, {:.4}, {:.4}] | {}\n",
+            i,
+            c.name,
+            model.joints[c.joint].name,
+            c.kind,
+            c.axis[0],
+            c.axis[1],
+            c.axis[2],
+            c.positive
+        ));
+    }
+    h.push_str("//\n// Operation counts:\n");
+    for r in report {
+        h.push_str(&format!("//   {:?}::{}: {}\n", r.variant, r.name, r.ops));
+    }
+    h.push('\n');
+    h
+}

@@ -1,0 +1,68 @@
+//! Every `Dynamics` call of the generic implementation runs without touching the heap.
+
+use stance_model::Model;
+use stance_runtime::{Dynamics, GenericDynamics};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+/// Counts allocations per thread, so that the test harness's own threads do not count.
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+        System.alloc(layout)
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, size: usize) -> *mut u8 {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+        System.realloc(ptr, layout, size)
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        System.dealloc(ptr, layout)
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_during(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.with(Cell::get);
+    f();
+    ALLOCATIONS.with(Cell::get) - before
+}
+
+#[test]
+fn calls_do_not_allocate() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../model/mclean2003.yaml");
+    let dynamics = GenericDynamics::new(Model::load(path).expect("model loads"));
+    let sizes = dynamics.sizes();
+    let (n, s, c) = (sizes.nq, sizes.nsegment, sizes.ncontact);
+    let mut ws = dynamics.workspace();
+    let q: Vec<f64> = (0..n).map(|k| 0.1 * k as f64).collect();
+    let u: Vec<f64> = (0..n).map(|k| 0.3 - 0.05 * k as f64).collect();
+    let tau = vec![1.0; n];
+    let wrenches = vec![2.0; 6 * s];
+    let (mut m, mut out, mut loads) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; 6 * s]);
+    let (mut poses, mut pos, mut vel) = (vec![0.0; 12 * s], vec![0.0; 3 * c], vec![0.0; 3 * c]);
+    let count = allocations_during(|| {
+        dynamics.mass_matrix(&mut ws, &q, &mut m);
+        dynamics.bias(&mut ws, &q, &u, &mut out);
+        dynamics.forward_dynamics(&mut ws, &q, &u, &tau, &wrenches, &mut out);
+        dynamics.reaction_loads(&mut ws, &q, &u, &out, &wrenches, &mut loads);
+        dynamics.segment_poses(&mut ws, &q, &mut poses);
+        dynamics.contact_points(&mut ws, &q, &u, &mut pos, &mut vel);
+        let _ = dynamics.energy(&mut ws, &q, &u);
+    });
+    assert_eq!(count, 0, "the dynamics allocated {count} times");
+    assert!(out.iter().chain(&loads).all(|x| x.is_finite()));
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    let count = allocations_during(|| drop(std::hint::black_box(vec![1u8; 64])));
+    assert!(count >= 1);
+}
