@@ -13,11 +13,23 @@ fn main() {
         .collect();
     files.sort();
     let mut out = String::new();
+    let mut arms = String::new();
     for file in &files {
         println!("cargo:rerun-if-changed={}", file.display());
         let model = stance_model::Model::load(file).unwrap_or_else(|e| panic!("\n{e}\n"));
         out.push_str(&stance_codegen::generate(&model).source);
+        let (module, _) = stance_codegen::names(&model);
+        arms.push_str(&format!(
+            "        {:?} => Some({module}::Param::new(model).map(|d| visitor.visit(&d))),\n",
+            model.name
+        ));
     }
+    out.push_str(&format!(
+        "\n/// Runs `visitor` on the generated runtime-parameter code of the model with `model.name`,\n\
+         /// filled with `model`'s numbers; None when no model of that name was generated.\n\
+         pub fn visit_param<V: Visitor>(model: &stance_model::Model, visitor: V) -> Option<Result<V::Output, String>> {{\n\
+         \x20   match model.name.as_str() {{\n{arms}        _ => None,\n    }}\n}}\n"
+    ));
     let dest = Path::new(&std::env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("models.rs");
     let tmp = dest.with_extension("rs.tmp");
     std::fs::write(&tmp, out).expect("write generated code");

@@ -1,2 +1,78 @@
-//! The stance command line.
-fn main() {}
+//! The stance command line: validate models, export them, generate and compare dynamics.
+
+mod bench;
+mod check;
+mod dynamics_cmd;
+mod output;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "stance",
+    version,
+    about = "Forward-dynamic musculoskeletal simulation with generated equations of motion"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a model file and summarise it: DOFs with their signs, mass, segments, muscles, contacts.
+    Check { model: PathBuf },
+    /// Write the model's kinematic tree as URDF (wobbling masses as prismatic chains).
+    ExportUrdf {
+        model: PathBuf,
+        /// Output file; standard output if omitted.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Write the generated Rust equations of motion of any model file, for reading.
+    Codegen {
+        model: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Print JSON with mass matrix, bias, accelerations and joint reaction loads at a state.
+    Dynamics {
+        model: PathBuf,
+        /// JSON: {"q": [...] | {"name": value}, "u": ..., "tau": ..., "wrenches": {"segment": [fx, fy, fz, mx, my, mz]}}; SI units (rad, m).
+        #[arg(long)]
+        state: PathBuf,
+        /// `generic` (run-time Featherstone, any model) or `generated` (the generated code of a bundled model with this file's numbers).
+        #[arg(long, default_value = "generic")]
+        engine: String,
+    },
+    /// Time generated against generic dynamics on this machine (per call) and print the ratios.
+    Bench {
+        /// Seconds to spend per measurement.
+        #[arg(long, default_value_t = 0.5)]
+        seconds: f64,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Check { model } => check::run(&model),
+        Command::ExportUrdf { model, output } => check::export_urdf(&model, output.as_deref()),
+        Command::Codegen { model, output } => check::codegen(&model, &output),
+        Command::Dynamics {
+            model,
+            state,
+            engine,
+        } => dynamics_cmd::run(&model, &state, &engine),
+        Command::Bench { seconds } => bench::run(seconds),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}

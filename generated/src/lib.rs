@@ -6,3 +6,9 @@
 //! `stance_runtime::Dynamics`. Editing a model file and rebuilding regenerates them.
 
 include!(concat!(env!("OUT_DIR"), "/models.rs"));
+
+/// Something to do with any generated model, whatever its concrete type.
+pub trait Visitor {
+    type Output;
+    fn visit<D: stance_runtime::Dynamics>(self, dynamics: &D) -> Self::Output;
+}

@@ -228,6 +228,18 @@ impl Model {
         .compile()
     }
 
+    /// Validates and compiles a model given as parsed structs (e.g. converted from
+    /// URDF by [`urdf::from_urdf`]); `file` names it in errors, which carry no line
+    /// since there is no YAML text to point into.
+    pub fn from_spec(spec: &ModelFile, file: &str) -> Result<Model, ModelError> {
+        Compiler {
+            text: "",
+            file,
+            spec,
+        }
+        .compile()
+    }
+
     pub fn sizes(&self) -> Sizes {
         Sizes {
             nq: self.coordinates.len(),
@@ -354,6 +366,23 @@ impl Compiler<'_> {
         }
     }
 
+    /// Like [`Compiler::err`] for a name declared twice: points at the second
+    /// declaration in the section when there is one (else at the first).
+    fn duplicate(&self, section: &str, name: &str, message: String, hint: &str) -> ModelError {
+        let mut e = self.err(ErrorKind::DuplicateName, section, name, message, hint);
+        if let Some(&second) = error::locate_all(self.text, section, "name", name).get(1) {
+            e.line = Some(second);
+        }
+        e
+    }
+
+    /// The line of the contact group on `segment` (its `segment:` key).
+    fn contact_line(&self, segment: &str) -> Option<usize> {
+        error::locate_all(self.text, "contacts", "segment", segment)
+            .first()
+            .copied()
+    }
+
     fn finite(
         &self,
         section: &str,
@@ -379,7 +408,11 @@ impl Compiler<'_> {
             return Err(ModelError {
                 kind: ErrorKind::NotFinite,
                 file: self.file.into(),
-                line: None,
+                line: self
+                    .text
+                    .lines()
+                    .position(|l| l.starts_with("gravity:"))
+                    .map(|l| l + 1),
                 item: "gravity".into(),
                 message: "gravity is not finite".into(),
                 hint: "write e.g. [0, 0, -9.81]".into(),
@@ -389,8 +422,7 @@ impl Compiler<'_> {
         for s in &spec.segments {
             self.check_segment(s)?;
             if s.name == GROUND || names.insert(&s.name, "segments").is_some() {
-                return Err(self.err(
-                    ErrorKind::DuplicateName,
+                return Err(self.duplicate(
                     "segments",
                     &s.name,
                     "this name is used twice (or is 'ground')".into(),
@@ -400,8 +432,7 @@ impl Compiler<'_> {
         }
         for w in &spec.wobbling_masses {
             if w.name == GROUND || names.insert(&w.name, "wobbling_masses").is_some() {
-                return Err(self.err(
-                    ErrorKind::DuplicateName,
+                return Err(self.duplicate(
                     "wobbling_masses",
                     &w.name,
                     "this name is used twice".into(),
@@ -494,8 +525,7 @@ impl Compiler<'_> {
         let mut joint_names: HashMap<&str, ()> = HashMap::new();
         for (k, j) in spec.joints.iter().enumerate() {
             if joint_names.insert(&j.name, ()).is_some() {
-                return Err(self.err(
-                    ErrorKind::DuplicateName,
+                return Err(self.duplicate(
                     "joints",
                     &j.name,
                     "two joints have this name".into(),
@@ -574,6 +604,7 @@ impl Compiler<'_> {
         Ok(order)
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn add_axis_links(
         &self,
         m: &mut Model,
@@ -834,8 +865,7 @@ impl Compiler<'_> {
         let mut groups: BTreeMap<String, ()> = BTreeMap::new();
         for mu in &self.spec.muscles {
             if seen.insert(mu.name.as_str(), ()).is_some() {
-                return Err(self.err(
-                    ErrorKind::DuplicateName,
+                return Err(self.duplicate(
                     "muscles",
                     &mu.name,
                     "two muscles have this name".into(),
@@ -926,28 +956,29 @@ impl Compiler<'_> {
             let segment = m.segment_index(&c.segment).ok_or_else(|| ModelError {
                 kind: ErrorKind::UnknownSegment,
                 file: self.file.into(),
-                line: self
-                    .text
-                    .lines()
-                    .position(|l| l.contains("segment:") && l.contains(&c.segment))
-                    .map(|l| l + 1),
+                line: self.contact_line(&c.segment),
                 item: format!("contact group on '{}'", c.segment),
                 message: format!("segment '{}' does not exist", c.segment),
                 hint: "name a segment listed under segments".into(),
             })?;
-            let item = format!("{}_contact", c.segment);
-            self.finite(
-                "contacts",
-                &item,
-                "a contact parameter",
-                &[c.stiffness, c.damping, c.friction_damping, c.friction_f0],
-            )?;
+            if ![c.stiffness, c.damping, c.friction_damping, c.friction_f0]
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                return Err(ModelError {
+                    kind: ErrorKind::NotFinite,
+                    file: self.file.into(),
+                    line: self.contact_line(&c.segment),
+                    item: format!("contact group on '{}'", c.segment),
+                    message: "a contact parameter is not a finite number".into(),
+                    hint: "write a number".into(),
+                });
+            }
             let mut points = vec![];
             for p in &c.points {
                 self.finite("contacts", &p.name, "position", &p.position)?;
                 if m.contact_points.iter().any(|q| q.name == p.name) {
-                    return Err(self.err(
-                        ErrorKind::DuplicateName,
+                    return Err(self.duplicate(
                         "contacts",
                         &p.name,
                         "two contact points have this name".into(),
@@ -986,6 +1017,12 @@ impl Compiler<'_> {
                     "name a segment listed under segments",
                 )
             })?;
+            self.finite(
+                "frames",
+                &f.name,
+                "origin or orientation",
+                &[f.origin, f.orientation_deg].concat(),
+            )?;
             m.frames.push(Frame {
                 name: f.name.clone(),
                 segment,

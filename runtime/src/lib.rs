@@ -3,6 +3,8 @@
 
 pub mod dynamics;
 pub mod generic;
+pub mod integrate;
 
 pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
 pub use generic::GenericDynamics;
+pub use integrate::{IntegrationError, Integrator, Stats, Tolerances};

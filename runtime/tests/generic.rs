@@ -610,3 +610,33 @@ fn reaction_loads_carry_the_joint_torques_on(name: &str) {
         }
     }
 }
+
+#[test]
+fn joint_orientation_comes_before_the_axes_and_each_axis_acts_in_the_frame_before_it() {
+    let yaml = r#"
+name: turned
+gravity: [0.0, 0.0, -9.81]
+segments:
+  - {name: body, mass: 1.0, inertia: {xx: 0.01, yy: 0.01, zz: 0.01}}
+joints:
+  - name: turned
+    parent: ground
+    child: body
+    origin: [0.1, 0.2, 0.3]
+    orientation_deg: [0, 0, 90]
+    axes:
+      - {coordinate: roll, type: revolute, axis: [1, 0, 0], positive: "roll"}
+      - {coordinate: slide, type: prismatic, axis: [0, 0, 1], positive: "slide"}
+"#;
+    let dynamics = GenericDynamics::new(Model::from_yaml(yaml, "turned").expect("valid"));
+    let mut ws = dynamics.workspace();
+    let (roll, slide) = (0.4, 0.25);
+    let mut poses = [0.0; 12];
+    dynamics.segment_poses(&mut ws, &[roll, slide], &mut poses);
+    let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
+    let rot = turn * Rotation3::from_axis_angle(&Vector3::x_axis(), roll);
+    let origin = Vector3::new(0.1, 0.2, 0.3) + rot * Vector3::new(0.0, 0.0, slide);
+    let got_rot = Matrix3::from_row_slice(&poses[..9]);
+    assert!((got_rot - rot.into_inner()).norm() < 1e-15, "{got_rot}");
+    assert!((Vector3::from_column_slice(&poses[9..]) - origin).norm() < 1e-15);
+}
