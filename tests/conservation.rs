@@ -37,13 +37,14 @@ fn random_state(model: &Model, rng: &mut StdRng) -> Vec<f64> {
 }
 
 /// Integrates the free motion (tau = 0, no wrenches) of `dynamics` from the state
-/// `y = [q; u]` over `duration` s, reporting the state every `every` s.
+/// `y = [q; u]` over `duration` s, reporting the state every `every` s (None: after
+/// every step).
 fn free_motion<D: Dynamics>(
     dynamics: &D,
     y: &mut [f64],
     duration: f64,
     tol: &Tolerances,
-    every: f64,
+    every: Option<f64>,
     on_output: impl FnMut(f64, &[f64]),
 ) -> Stats {
     let sizes = dynamics.sizes();
@@ -57,7 +58,7 @@ fn free_motion<D: Dynamics>(
         dynamics.forward_dynamics(&mut ws, q, u, &tau, &wrenches, du);
     };
     Integrator::new(2 * n)
-        .integrate(rhs, 0.0, duration, y, tol, Some(every), on_output)
+        .integrate(rhs, 0.0, duration, y, tol, every, on_output)
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -97,10 +98,15 @@ fn energy_is_conserved_in_free_motion_under_gravity() {
     let mut rng = StdRng::seed_from_u64(1);
     let mut y = random_state(&model, &mut rng);
     let n = model.nq();
-    let tol = Tolerances::new(1e-12, 1e-12);
+    let tol = Tolerances::new(
+        std::env::var("XTOL")
+            .map(|v| v.parse().unwrap())
+            .unwrap_or(1e-12),
+        1e-12,
+    );
     let mut ws = Folded.workspace();
     let (mut first, mut scale, mut drift) = (None, 0.0f64, 0.0f64);
-    let stats = free_motion(&Folded, &mut y, 1.0, &tol, 1e-3, |_, y| {
+    let stats = free_motion(&Folded, &mut y, 1.0, &tol, None, |_, y| {
         let (kinetic, potential) = Folded.energy(&mut ws, &y[..n], &y[n..]);
         let total = kinetic + potential;
         let e0 = *first.get_or_insert(total);
@@ -136,7 +142,7 @@ fn momentum_is_conserved_in_zero_gravity() {
     assert!(p0.norm() > 1.0 && l0.norm() > 1.0, "p {p0}, L {l0}");
     let tol = Tolerances::new(1e-11, 1e-11);
     let (mut dp, mut dl) = (0.0f64, 0.0f64);
-    let stats = free_motion(&dynamics, &mut y, 1.0, &tol, 1e-2, |_, y| {
+    let stats = free_motion(&dynamics, &mut y, 1.0, &tol, None, |_, y| {
         let [p, l] = momentum(&model, &vals, &y[..n], &y[n..]);
         dp = dp.max((p - p0).norm());
         dl = dl.max((l - l0).norm());
