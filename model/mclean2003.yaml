@@ -146,8 +146,8 @@ contacts:
     damping: 500.0             # N s/m^2
     friction_damping: 700.0    # N s/m
     friction_f0: 60.0          # N
-    friction_mode: vector      # isotropic friction (choice, see docs)
-    mu_load: total             # mu from the total vertical load (choice, see docs)
+    friction_mode: per_axis    # the paper's eq. 5 applied to x and y separately (literal reading; equations-notes h)
+    mu_load: total             # mu from the total vertical load: 'saturates quickly to 1.0' (equations-notes h)
     points:
       - {name: heel_1, position: [-0.0300, -0.0450, -0.0580]}
       - {name: heel_2, position: [-0.0150, -0.0450, -0.0610]}

@@ -92,40 +92,50 @@ fn momentum(model: &Model, vals: &Values<f64>, q: &[f64], u: &[f64]) -> [Vector3
     [linear, angular]
 }
 
-#[test]
-fn energy_is_conserved_in_free_motion_under_gravity() {
-    let model = reference();
-    let mut rng = StdRng::seed_from_u64(1);
-    let mut y = random_state(&model, &mut rng);
-    let n = model.nq();
-    let tol = Tolerances::new(
-        std::env::var("XTOL")
-            .map(|v| v.parse().unwrap())
-            .unwrap_or(1e-12),
-        1e-12,
-    );
-    let mut ws = Folded.workspace();
+/// Largest |E(t) - E(0)| over the free motion from `y` (checked after every accepted
+/// step) and the energy scale: the largest |T| + |V| seen. E = T + V can be near zero
+/// while T and V are large (V is zero at z = 0), so E itself is no scale; |T| + |V| is
+/// the size of the numbers whose sum must stay fixed.
+fn energy_drift(
+    dynamics: &impl Dynamics,
+    y: &mut [f64],
+    duration: f64,
+    tol: &Tolerances,
+) -> (f64, f64, Stats) {
+    let n = dynamics.sizes().nq;
+    let mut ws = dynamics.workspace();
     let (mut first, mut scale, mut drift) = (None, 0.0f64, 0.0f64);
-    let stats = free_motion(&Folded, &mut y, 1.0, &tol, None, |_, y| {
-        let (kinetic, potential) = Folded.energy(&mut ws, &y[..n], &y[n..]);
+    let stats = free_motion(dynamics, y, duration, tol, None, |_, y| {
+        let (kinetic, potential) = dynamics.energy(&mut ws, &y[..n], &y[n..]);
         let total = kinetic + potential;
         let e0 = *first.get_or_insert(total);
-        // Scale: the largest |T| + |V| seen. E = T + V can be near zero while T and
-        // V are large (V is zero at z = 0), so E itself is no scale; |T| + |V| is the
-        // size of the numbers whose sum must stay fixed.
         scale = scale.max(kinetic.abs() + potential.abs());
         drift = drift.max((total - e0).abs());
     });
-    eprintln!(
-        "energy: drift {drift:.3e} J of scale {scale:.3e} J (relative {:.3e}); {stats:?}",
-        drift / scale
-    );
-    assert!(
-        drift <= 1e-8 * scale,
-        "energy drift {drift:e} J, scale {scale:e} J"
-    );
-    // Not vacuous: the motion moved energy between T and V.
-    assert!(scale > 100.0);
+    (drift, scale, stats)
+}
+
+#[test]
+fn energy_is_conserved_in_free_motion_under_gravity() {
+    let model = reference();
+    // rel 1e-6 drifts by ~2e-8 of the scale at seed 1: the check does see the integrator.
+    let tol = Tolerances::new(1e-12, 1e-12);
+    for seed in 1..4 {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut y = random_state(&model, &mut rng);
+        let (drift, scale, stats) = energy_drift(&Folded, &mut y, 1.0, &tol);
+        eprintln!(
+            "energy, seed {seed}: drift {drift:.3e} J of scale {scale:.3e} J (relative {:.3e}); \
+             {stats:?}",
+            drift / scale
+        );
+        assert!(
+            drift <= 1e-8 * scale,
+            "seed {seed}: energy drift {drift:e} J, scale {scale:e} J"
+        );
+        // Not vacuous: the motion moved energy between T and V.
+        assert!(scale > 100.0);
+    }
 }
 
 #[test]
@@ -181,7 +191,7 @@ fn momentum_functions_see_the_motion_and_gravity() {
         &mut y,
         0.5,
         &Tolerances::new(1e-11, 1e-11),
-        0.05,
+        Some(0.05),
         |t, y| {
             let [p, _] = momentum(&model, &vals, &y[..n], &y[n..]);
             worst = worst.max((p - p0 - mass * model.gravity * t).norm());
@@ -193,7 +203,8 @@ fn momentum_functions_see_the_motion_and_gravity() {
 /// Held still (u = 0, tau = bias) in a posture, every joint carries the weight of the
 /// segments beyond it: force -m g and moment -(c - o) x m g about the joint centre o,
 /// for the subtree mass m and subtree COM c.
-fn check_static_loads(what: &str, dynamics: &impl Dynamics, model: &Model, q: &[f64]) {
+/// Returns the worst qdd and the worst force and moment errors relative to their scales.
+fn check_static_loads(what: &str, dynamics: &impl Dynamics, model: &Model, q: &[f64]) -> [f64; 3] {
     let (n, ns) = (model.nq(), model.segments.len());
     let mut ws = dynamics.workspace();
     let zero_u = vec![0.0; n];
@@ -230,6 +241,7 @@ fn check_static_loads(what: &str, dynamics: &impl Dynamics, model: &Model, q: &[
         .filter(|&i| sub_mass[i] > 0.0)
         .map(|i| (sub_moment[i] / sub_mass[i] - origin(i)).norm())
         .fold(0.0f64, f64::max);
+    let (mut worst_force, mut worst_moment) = (0.0f64, 0.0f64);
     for (i, seg) in model.segments.iter().enumerate() {
         let force = rot(i) * Vector3::from_column_slice(&loads[6 * i..6 * i + 3]);
         let moment = rot(i) * Vector3::from_column_slice(&loads[6 * i + 3..6 * i + 6]);
@@ -237,6 +249,8 @@ fn check_static_loads(what: &str, dynamics: &impl Dynamics, model: &Model, q: &[
         let expected_force = -weight_force;
         let expected_moment = -(sub_moment[i] - sub_mass[i] * origin(i)).cross(&g);
         let name = &seg.name;
+        worst_force = worst_force.max((force - expected_force).norm() / weight);
+        worst_moment = worst_moment.max((moment - expected_moment).norm() / (weight * lever));
         assert!(
             (force - expected_force).norm() <= 1e-9 * weight,
             "{what} {name}: force {force} vs {expected_force}"
@@ -246,6 +260,7 @@ fn check_static_loads(what: &str, dynamics: &impl Dynamics, model: &Model, q: &[
             "{what} {name}: moment {moment} vs {expected_moment}"
         );
     }
+    [worst_qdd, worst_force, worst_moment]
 }
 
 #[test]
@@ -253,9 +268,23 @@ fn static_reaction_loads_carry_the_weight_beyond_each_joint() {
     let model = reference();
     let generic = GenericDynamics::new(model.clone());
     let mut rng = StdRng::seed_from_u64(4);
+    let mut worst = [[0.0f64; 3]; 2];
     for _ in 0..5 {
         let q = random_state(&model, &mut rng)[..model.nq()].to_vec();
-        check_static_loads("generated", &Folded, &model, &q);
-        check_static_loads("generic", &generic, &model, &q);
+        let results = [
+            check_static_loads("generated", &Folded, &model, &q),
+            check_static_loads("generic", &generic, &model, &q),
+        ];
+        for (w, r) in worst.iter_mut().zip(results) {
+            for k in 0..3 {
+                w[k] = w[k].max(r[k]);
+            }
+        }
+    }
+    for (what, [qdd, force, moment]) in ["generated", "generic"].iter().zip(worst) {
+        eprintln!(
+            "static loads, {what}: |qdd| {qdd:.2e}, force error {force:.2e}, \
+             moment error {moment:.2e} (relative)"
+        );
     }
 }

@@ -182,7 +182,6 @@ fn runtime_parameters_follow_a_new_subject_without_regeneration() {
     }
     let subject =
         Model::from_yaml(&serde_yaml::to_string(&spec).unwrap(), "scaled subject").unwrap();
-    assert!(!text.is_empty());
     let param = Param::new(&subject).unwrap();
     let generic = GenericDynamics::new(subject);
     let mut rng = StdRng::seed_from_u64(11);

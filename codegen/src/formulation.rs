@@ -362,13 +362,13 @@ pub fn inverse_dynamics<S: Scalar>(
         let mut w = mtv(r, wp);
         let mut al = mtv(r, alp);
         let mut a = mtv(r, add(add(ap, cross(alp, p)), cross(wp, cross(wp, p))));
-        let rate = |k: &[S]| link.dof.map(|d| k[d]);
+        let qdd_here = link.dof.and_then(|d| qdd.map(|k| k[d]));
         match link.motion {
             Motion::Revolute(ax) => {
                 let e = constant_v3(&ax);
                 let ud = u[link.dof.expect("dof")];
                 al = add(al, cross(w, scale(ud, e)));
-                if let Some(qdd) = qdd.and_then(|k| rate(k)) {
+                if let Some(qdd) = qdd_here {
                     al = add(al, scale(qdd, e));
                 }
                 w = add(w, scale(ud, e));
@@ -377,7 +377,7 @@ pub fn inverse_dynamics<S: Scalar>(
                 let e = constant_v3(&ax);
                 let ud = u[link.dof.expect("dof")];
                 a = add(a, scale(S::c(2.0), cross(w, scale(ud, e))));
-                if let Some(qdd) = qdd.and_then(|k| rate(k)) {
+                if let Some(qdd) = qdd_here {
                     a = add(a, scale(qdd, e));
                 }
             }

@@ -170,9 +170,9 @@ pub struct ContactSpec {
 #[serde(rename_all = "snake_case")]
 pub enum FrictionMode {
     /// Clip the horizontal force vector's magnitude (isotropic friction).
-    #[default]
     Vector,
-    /// Clip x and y separately, the paper's literal reading.
+    /// Clip x and y separately, the paper's literal reading (eq. 5 applied per axis).
+    #[default]
     PerAxis,
 }
 

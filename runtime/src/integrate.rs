@@ -299,7 +299,8 @@ impl Integrator {
                     return Err(IntegrationError::StepLimit { t, steps: attempts });
                 }
                 attempts += 1;
-                let landing = t + LAND_STRETCH * h >= target;
+                // (The second test catches steps below the resolution of t.)
+                let landing = t + LAND_STRETCH * h >= target || t + h >= target;
                 let step = if landing { target - t } else { h };
 
                 for i in 0..stage.len() {

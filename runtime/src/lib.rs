@@ -1,9 +1,11 @@
 //! Runtime: the trait through which everything sees a model's dynamics, and the generic
 //! (run-time, Featherstone) implementation of it.
 
+pub mod contact;
 pub mod dynamics;
 pub mod generic;
 pub mod integrate;
+pub mod muscle;
 
 pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
 pub use generic::GenericDynamics;

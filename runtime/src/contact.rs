@@ -1,0 +1,1 @@
+//! Foot-ground contact: viscoelastic vertical elements with viscous-band Coulomb friction.

@@ -1,0 +1,1 @@
+//! Hill-type muscles (van Soest & Bobbert): activation, contraction dynamics, steady state.
