@@ -6,6 +6,7 @@ pub mod dynamics;
 pub mod generic;
 pub mod integrate;
 pub mod muscle;
+pub mod simulate;
 
 pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
 pub use generic::GenericDynamics;

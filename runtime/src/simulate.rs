@@ -1,0 +1,489 @@
+//! Musculoskeletal forward simulation: state layout, right-hand side, initial state and runs.
+//!
+//! State vector `y` (length 2 nq + 2 nmuscle):
+//! `[q (nq) | u (nq) | a (nmuscle) | L_CE (nmuscle)]`, SI units (rad, m, rad/s, m/s,
+//! activation 0..1, m). The right-hand side fills a preallocated workspace: no allocation
+//! per call. A run integrates from a heel-strike state and stores every output sample.
+
+use crate::contact::add_ground_wrenches;
+use crate::integrate::{IntegrationError, Integrator, Stats, Tolerances};
+use crate::muscle::{
+    activation_rate, add_generalized_forces, contraction_velocity, muscle_length, steady_state_lce,
+    MuscleConstants, MuscleError,
+};
+use crate::Dynamics;
+use stance_model::{AxisKind, Model, Motion};
+use std::fmt;
+
+/// Times (s) of the stimulation nodes of every control group.
+pub const NODE_TIMES: [f64; 5] = [0.0, 0.05, 0.10, 0.15, 0.20];
+
+/// Stimulation of each control group, piecewise linear through its values at
+/// [`NODE_TIMES`] and held constant outside them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Controls {
+    /// Per group (the model's `groups` order), the stimulation 0..1 at each node.
+    pub values: Vec<[f64; 5]>,
+}
+
+impl Controls {
+    pub fn constant(groups: usize, value: f64) -> Controls {
+        Controls {
+            values: vec![[value; 5]; groups],
+        }
+    }
+
+    pub fn stimulation(&self, group: usize, t: f64) -> f64 {
+        let v = &self.values[group];
+        let dt = NODE_TIMES[1] - NODE_TIMES[0];
+        let s = (t - NODE_TIMES[0]) / dt;
+        if s <= 0.0 {
+            return v[0];
+        }
+        let k = s.floor() as usize;
+        if k >= v.len() - 1 {
+            return v[v.len() - 1];
+        }
+        let f = s - k as f64;
+        v[k] + f * (v[k + 1] - v[k])
+    }
+}
+
+/// Everything a run needs besides the model and its heel-strike state.
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    pub controls: Controls,
+    /// Per wobbling mass (the model's `wobbling` order): stiffness (N/m) and damping
+    /// (N s/m) per host axis. Fitted values of a run replace the model file's.
+    pub wobbling: Vec<([f64; 3], [f64; 3])>,
+    /// Simulated time, s.
+    pub duration: f64,
+    /// Output interval, s.
+    pub output_dt: f64,
+    pub tolerances: Tolerances,
+}
+
+impl RunConfig {
+    /// 200 ms, outputs every 1 ms, the model's wobbling values, all groups at `stimulation`.
+    pub fn new(model: &Model, stimulation: f64) -> RunConfig {
+        RunConfig {
+            controls: Controls::constant(model.groups.len(), stimulation),
+            wobbling: model
+                .wobbling
+                .iter()
+                .map(|w| (w.stiffness, w.damping))
+                .collect(),
+            duration: 0.2,
+            output_dt: 0.001,
+            tolerances: Tolerances {
+                max_steps: 200_000,
+                ..Tolerances::new(1e-6, 1e-8)
+            },
+        }
+    }
+}
+
+/// Why a run failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimulationError {
+    Integration(IntegrationError),
+    /// A muscle has no steady state at the initial posture.
+    Muscle {
+        muscle: String,
+        error: MuscleError,
+    },
+    /// A heel-strike vector has the wrong length or a non-finite entry.
+    BadInitialState(String),
+    /// The model has no root translation along world z to place the foot on the floor.
+    NoVerticalCoordinate,
+}
+
+impl fmt::Display for SimulationError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SimulationError::Integration(e) => write!(f, "{e}"),
+            SimulationError::Muscle { muscle, error } => write!(f, "muscle '{muscle}': {error}"),
+            SimulationError::BadInitialState(why) => write!(f, "bad initial state: {why}"),
+            SimulationError::NoVerticalCoordinate => write!(f, "the model has no prismatic root coordinate along world z to place the foot on the floor"),
+        }
+    }
+}
+
+impl std::error::Error for SimulationError {}
+
+/// Preallocated buffers and constants for the right-hand side of one model.
+pub struct Rhs<'m, D: Dynamics> {
+    pub model: &'m Model,
+    pub dynamics: &'m D,
+    pub muscles: Vec<MuscleConstants>,
+    workspace: D::Workspace,
+    /// Contact point world positions, velocities and forces (3 per point).
+    pub pos: Vec<f64>,
+    pub vel: Vec<f64>,
+    pub forces: Vec<f64>,
+    /// Segment poses (12 per segment) and external wrenches (6 per segment).
+    pub poses: Vec<f64>,
+    pub wrenches: Vec<f64>,
+    /// Generalized forces and accelerations.
+    pub tau: Vec<f64>,
+    pub qdd: Vec<f64>,
+    /// Muscle forces, N.
+    pub muscle_force: Vec<f64>,
+    /// Total ground reaction force, world frame, N.
+    pub grf: [f64; 3],
+}
+
+impl<'m, D: Dynamics> Rhs<'m, D> {
+    pub fn new(model: &'m Model, dynamics: &'m D) -> Rhs<'m, D> {
+        let s = model.sizes();
+        Rhs {
+            model,
+            dynamics,
+            muscles: MuscleConstants::all(model),
+            workspace: dynamics.workspace(),
+            pos: vec![0.0; 3 * s.ncontact],
+            vel: vec![0.0; 3 * s.ncontact],
+            forces: vec![0.0; 3 * s.ncontact],
+            poses: vec![0.0; 12 * s.nsegment],
+            wrenches: vec![0.0; 6 * s.nsegment],
+            tau: vec![0.0; s.nq],
+            qdd: vec![0.0; s.nq],
+            muscle_force: vec![0.0; s.nmuscle],
+            grf: [0.0; 3],
+        }
+    }
+
+    pub fn state_len(&self) -> usize {
+        2 * self.model.nq() + 2 * self.muscles.len()
+    }
+
+    /// dy/dt at (t, y); also leaves contact forces, wrenches, tau, qdd and muscle forces
+    /// of that state in the workspace.
+    pub fn eval(&mut self, cfg: &RunConfig, t: f64, y: &[f64], dy: &mut [f64]) {
+        let nq = self.model.nq();
+        let nm = self.muscles.len();
+        let (q, rest) = y.split_at(nq);
+        let (u, rest) = rest.split_at(nq);
+        let (act, lce) = rest.split_at(nm);
+        self.dynamics
+            .contact_points(&mut self.workspace, q, u, &mut self.pos, &mut self.vel);
+        self.dynamics
+            .segment_poses(&mut self.workspace, q, &mut self.poses);
+        self.wrenches.fill(0.0);
+        self.grf = add_ground_wrenches(
+            &self.model.contacts,
+            &self.poses,
+            &self.pos,
+            &self.vel,
+            &mut self.forces,
+            &mut self.wrenches,
+        );
+        self.tau.fill(0.0);
+        for (w, (k, b)) in self.model.wobbling.iter().zip(&cfg.wobbling) {
+            for axis in 0..3 {
+                let c = w.coordinates[axis];
+                self.tau[c] -= k[axis] * q[c] + b[axis] * u[c];
+            }
+        }
+        let (da, dl) = dy[2 * nq..].split_at_mut(nm);
+        for (i, m) in self.muscles.iter().enumerate() {
+            let stim = cfg.controls.stimulation(self.model.muscles[i].group, t);
+            let (v, force) = contraction_velocity(m, muscle_length(m, q), act[i], lce[i]);
+            add_generalized_forces(m, force, &mut self.tau);
+            self.muscle_force[i] = force;
+            da[i] = activation_rate(stim, act[i]);
+            dl[i] = v;
+        }
+        self.dynamics.forward_dynamics(
+            &mut self.workspace,
+            q,
+            u,
+            &self.tau,
+            &self.wrenches,
+            &mut self.qdd,
+        );
+        dy[..nq].copy_from_slice(u);
+        dy[nq..2 * nq].copy_from_slice(&self.qdd);
+    }
+
+    /// Joint reaction loads (6 per segment, see [`Dynamics::reaction_loads`]) of the
+    /// state last given to [`Rhs::eval`].
+    pub fn reaction_loads(&mut self, y: &[f64], loads: &mut [f64]) {
+        let nq = self.model.nq();
+        self.dynamics.reaction_loads(
+            &mut self.workspace,
+            &y[..nq],
+            &y[nq..2 * nq],
+            &self.qdd,
+            &self.wrenches,
+            loads,
+        );
+    }
+}
+
+/// The root prismatic coordinate along world z, which places the model vertically.
+pub fn vertical_coordinate(model: &Model) -> Option<usize> {
+    model.coordinates.iter().position(|c| {
+        let mut link = Some(c.link);
+        while let Some(l) = link {
+            if !matches!(model.links[l].motion, Motion::Prismatic(_) | Motion::Fixed)
+                || model.links[l].rotation != nalgebra::Matrix3::identity()
+            {
+                return false;
+            }
+            link = model.links[l].parent;
+        }
+        c.kind == AxisKind::Prismatic && (c.axis - nalgebra::Vector3::z()).norm() < 1e-12
+    })
+}
+
+/// Builds the initial state from heel-strike coordinates and speeds (length nq; the
+/// wobbling entries are ignored): wobbling masses at rest relative to their hosts at zero
+/// spring force, the model moved vertically so that its lowest contact point is at z = 0,
+/// and every muscle at steady state with a = u(0).
+pub fn initial_state<D: Dynamics>(
+    rhs: &mut Rhs<'_, D>,
+    cfg: &RunConfig,
+    q0: &[f64],
+    u0: &[f64],
+    y: &mut [f64],
+) -> Result<(), SimulationError> {
+    let model = rhs.model;
+    let nq = model.nq();
+    for (name, v) in [("q", q0), ("u", u0)] {
+        if v.len() != nq {
+            return Err(SimulationError::BadInitialState(format!(
+                "{name} has {} entries, the model has {nq} coordinates",
+                v.len()
+            )));
+        }
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(SimulationError::BadInitialState(format!(
+                "{name}[{k}] ({}) is not finite",
+                model.coordinates[k].name
+            )));
+        }
+    }
+    let (q, rest) = y.split_at_mut(nq);
+    let (u, rest) = rest.split_at_mut(nq);
+    q.copy_from_slice(q0);
+    u.copy_from_slice(u0);
+    for w in &model.wobbling {
+        for &c in &w.coordinates {
+            q[c] = 0.0;
+            u[c] = 0.0;
+        }
+    }
+    if !model.contact_points.is_empty() {
+        let tz = vertical_coordinate(model).ok_or(SimulationError::NoVerticalCoordinate)?;
+        rhs.dynamics
+            .contact_points(&mut rhs.workspace, q, u, &mut rhs.pos, &mut rhs.vel);
+        let lowest = rhs
+            .pos
+            .chunks(3)
+            .map(|p| p[2])
+            .fold(f64::INFINITY, f64::min);
+        q[tz] -= lowest;
+    }
+    let nm = rhs.muscles.len();
+    let (act, lce) = rest.split_at_mut(nm);
+    for (i, m) in rhs.muscles.iter().enumerate() {
+        let a = cfg
+            .controls
+            .stimulation(model.muscles[i].group, 0.0)
+            .clamp(0.0, 1.0);
+        act[i] = a;
+        lce[i] = steady_state_lce(m, muscle_length(m, q), a).map_err(|error| {
+            SimulationError::Muscle {
+                muscle: model.muscles[i].name.clone(),
+                error,
+            }
+        })?;
+    }
+    Ok(())
+}
+
+/// Outputs of one run, one row per output sample (flat arrays, row-major).
+#[derive(Debug, Clone, Default)]
+pub struct Trajectory {
+    /// s
+    pub time: Vec<f64>,
+    /// nq per sample: coordinates (rad, m) and speeds.
+    pub q: Vec<f64>,
+    pub u: Vec<f64>,
+    /// 3 per sample: total ground reaction force on the model, world frame, N.
+    pub grf: Vec<f64>,
+    /// 6 per sample: knee load (external load on tibia, talus and foot reduced to the
+    /// knee centre, knee-load frame): force x, y (+ anterior drawer), z, N; moment x,
+    /// y (+ varus), z (+ internal rotation), N m. Empty when the model has no
+    /// `knee_load` frame.
+    pub knee: Vec<f64>,
+    /// nmuscle per sample: activation and force (N).
+    pub activation: Vec<f64>,
+    pub muscle_force: Vec<f64>,
+    /// 3 per contact point per sample, world frame, N.
+    pub contact_force: Vec<f64>,
+    pub stats: Stats,
+}
+
+impl Trajectory {
+    pub fn len(&self) -> usize {
+        self.time.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.time.is_empty()
+    }
+
+    fn clear(&mut self) {
+        for v in [
+            &mut self.time,
+            &mut self.q,
+            &mut self.u,
+            &mut self.grf,
+            &mut self.knee,
+            &mut self.activation,
+            &mut self.muscle_force,
+            &mut self.contact_force,
+        ] {
+            v.clear();
+        }
+    }
+}
+
+/// A reusable simulator of one model: the right-hand side, the integrator, and buffers
+/// for the stored states.
+pub struct Simulator<'m, D: Dynamics> {
+    pub rhs: Rhs<'m, D>,
+    integrator: Integrator,
+    /// Initial state of the current run.
+    y: Vec<f64>,
+    /// Integrated state, and scratch for recording outputs.
+    work: Vec<f64>,
+    sample: Vec<f64>,
+    deriv: Vec<f64>,
+    /// Time then state, per output sample.
+    states: Vec<f64>,
+    loads: Vec<f64>,
+    knee_frame: Option<usize>,
+}
+
+impl<'m, D: Dynamics> Simulator<'m, D> {
+    pub fn new(model: &'m Model, dynamics: &'m D) -> Simulator<'m, D> {
+        let rhs = Rhs::new(model, dynamics);
+        let n = rhs.state_len();
+        Simulator {
+            rhs,
+            integrator: Integrator::new(n),
+            y: vec![0.0; n],
+            work: vec![0.0; n],
+            sample: vec![0.0; n],
+            deriv: vec![0.0; n],
+            states: vec![],
+            loads: vec![0.0; 6 * model.segments.len()],
+            knee_frame: model.frames.iter().position(|f| f.name == "knee_load"),
+        }
+    }
+
+    /// The initial state vector of the last run.
+    pub fn state(&self) -> &[f64] {
+        &self.y
+    }
+
+    /// Simulates from the heel-strike state `q0`, `u0` and fills `out`.
+    pub fn run(
+        &mut self,
+        cfg: &RunConfig,
+        q0: &[f64],
+        u0: &[f64],
+        out: &mut Trajectory,
+    ) -> Result<(), SimulationError> {
+        initial_state(&mut self.rhs, cfg, q0, u0, &mut self.y)?;
+        self.run_from_state(cfg, out)
+    }
+
+    /// Simulates from the state vector already in place (see [`Simulator::state_mut`]).
+    pub fn run_from_state(
+        &mut self,
+        cfg: &RunConfig,
+        out: &mut Trajectory,
+    ) -> Result<(), SimulationError> {
+        let n = self.y.len();
+        self.states.clear();
+        let Simulator {
+            rhs,
+            integrator,
+            y,
+            work,
+            states,
+            ..
+        } = self;
+        work.copy_from_slice(y);
+        let stats = integrator
+            .integrate(
+                |t, y, dy| rhs.eval(cfg, t, y, dy),
+                0.0,
+                cfg.duration,
+                work,
+                &cfg.tolerances,
+                Some(cfg.output_dt),
+                |t, y| {
+                    states.push(t);
+                    states.extend_from_slice(y);
+                },
+            )
+            .map_err(SimulationError::Integration)?;
+        out.clear();
+        out.stats = stats;
+        for k in 0..self.states.len() / (n + 1) {
+            let row = (n + 1) * k;
+            self.sample
+                .copy_from_slice(&self.states[row + 1..row + 1 + n]);
+            let t = self.states[row];
+            self.record(cfg, t, out);
+        }
+        Ok(())
+    }
+
+    /// Mutable access to the initial state vector, for callers that build it themselves.
+    pub fn state_mut(&mut self) -> &mut [f64] {
+        &mut self.y
+    }
+
+    /// Evaluates and appends the outputs of the state in `self.sample` at `t`.
+    fn record(&mut self, cfg: &RunConfig, t: f64, out: &mut Trajectory) {
+        let model = self.rhs.model;
+        let nq = model.nq();
+        let nm = self.rhs.muscles.len();
+        let state = &self.sample;
+        self.rhs.eval(cfg, t, state, &mut self.deriv);
+        out.time.push(t);
+        out.q.extend_from_slice(&state[..nq]);
+        out.u.extend_from_slice(&state[nq..2 * nq]);
+        out.grf.extend_from_slice(&self.rhs.grf);
+        out.activation
+            .extend_from_slice(&state[2 * nq..2 * nq + nm]);
+        out.muscle_force.extend_from_slice(&self.rhs.muscle_force);
+        out.contact_force.extend_from_slice(&self.rhs.forces);
+        if let Some(f) = self.knee_frame {
+            self.rhs.reaction_loads(state, &mut self.loads);
+            out.knee
+                .extend_from_slice(&knee_load(model, f, &self.loads));
+        }
+    }
+}
+
+/// The external load on the child segment of the knee-load frame's segment joint
+/// (tibia and everything distal), reduced to the frame's origin, in frame axes: minus
+/// the reaction that the joint transmits onto the segment.
+pub fn knee_load(model: &Model, frame: usize, loads: &[f64]) -> [f64; 6] {
+    let fr = &model.frames[frame];
+    let s = fr.segment;
+    let f = nalgebra::Vector3::new(-loads[6 * s], -loads[6 * s + 1], -loads[6 * s + 2]);
+    let m = nalgebra::Vector3::new(-loads[6 * s + 3], -loads[6 * s + 4], -loads[6 * s + 5]);
+    // Moment about the frame origin, then both into frame axes.
+    let m = m - fr.origin.cross(&f);
+    let rt = fr.rotation.transpose();
+    let (f, m) = (rt * f, rt * m);
+    [f[0], f[1], f[2], m[0], m[1], m[2]]
+}
