@@ -2,6 +2,7 @@
 //! reference model, per call, for mass matrix, forward dynamics and reaction loads.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
+use stance::cli::bench::inputs;
 use stance_generated::mclean2003::{Folded, Param, NQ, NSEGMENT};
 use stance_model::Model;
 use stance_runtime::{Dynamics, GenericDynamics};
@@ -12,24 +13,6 @@ fn reference() -> Model {
         "/model/mclean2003.yaml"
     ))
     .expect("reference model loads")
-}
-
-struct Inputs {
-    q: [f64; NQ],
-    u: [f64; NQ],
-    tau: [f64; NQ],
-    w: [f64; 6 * NSEGMENT],
-    qdd: [f64; NQ],
-}
-
-fn inputs() -> Inputs {
-    Inputs {
-        q: std::array::from_fn(|i| 0.05 + 0.03 * i as f64),
-        u: std::array::from_fn(|i| 0.4 - 0.07 * i as f64),
-        tau: std::array::from_fn(|i| 3.0 * (i as f64).sin()),
-        w: std::array::from_fn(|i| 10.0 * (i as f64).cos()),
-        qdd: std::array::from_fn(|i| 0.5 * (i as f64).cos()),
-    }
 }
 
 fn bench_one<D: Dynamics>(c: &mut Criterion, label: &str, d: &D) {

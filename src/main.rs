@@ -1,11 +1,7 @@
 //! The stance command line: validate models, export them, generate and compare dynamics.
 
-mod bench;
-mod check;
-mod dynamics_cmd;
-mod output;
-
 use clap::{Parser, Subcommand};
+use stance::cli::{bench, check, dynamics_cmd};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

@@ -163,11 +163,6 @@ fn runtime_parameter_variant_equals_folded() {
 #[test]
 fn runtime_parameters_follow_a_new_subject_without_regeneration() {
     // A heavier, taller subject: scale every mass, length and inertia.
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/model/mclean2003.yaml"
-    ))
-    .unwrap();
     let base = reference();
     let mut spec = base.file.clone();
     for s in &mut spec.segments {

@@ -26,19 +26,23 @@ fn time_per_call(seconds: f64, mut f: impl FnMut()) -> f64 {
 }
 
 /// A fixed, plausible state: every coordinate and speed nonzero, some wrenches.
-struct Inputs {
-    q: [f64; NQ],
-    u: [f64; NQ],
-    tau: [f64; NQ],
-    w: [f64; 6 * NSEGMENT],
+/// Shared with the criterion benchmarks so both measure the same call.
+pub struct Inputs {
+    pub q: [f64; NQ],
+    pub u: [f64; NQ],
+    pub tau: [f64; NQ],
+    pub w: [f64; 6 * NSEGMENT],
+    /// Accelerations for the reaction-load call.
+    pub qdd: [f64; NQ],
 }
 
-fn inputs() -> Inputs {
+pub fn inputs() -> Inputs {
     Inputs {
         q: std::array::from_fn(|i| 0.05 + 0.03 * i as f64),
         u: std::array::from_fn(|i| 0.4 - 0.07 * i as f64),
         tau: std::array::from_fn(|i| 3.0 * (i as f64).sin()),
         w: std::array::from_fn(|i| 10.0 * (i as f64).cos()),
+        qdd: std::array::from_fn(|i| 0.5 * (i as f64).cos()),
     }
 }
 

@@ -1,6 +1,6 @@
 //! `stance check`, `stance export-urdf` and `stance codegen`.
 
-use crate::output::write_atomic;
+use crate::cli::output::write_atomic;
 use stance_model::{AxisKind, Model, SegmentKind};
 use std::path::Path;
 

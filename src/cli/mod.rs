@@ -1,0 +1,6 @@
+//! One module per group of `stance` subcommands.
+
+pub mod bench;
+pub mod check;
+pub mod dynamics_cmd;
+pub mod output;
