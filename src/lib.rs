@@ -1,3 +1,5 @@
-//! The stance package: command-line commands as a library, so tests and benchmarks share them.
+//! The stance package: command-line commands and data import as a library, so tests and
+//! benchmarks share them.
 
 pub mod cli;
+pub mod trials;

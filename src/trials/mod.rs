@@ -1,0 +1,7 @@
+//! Measured trials: OpenSim/CSV tables, column mappings, and the fitting target built from them.
+
+pub mod table;
+pub mod target;
+
+pub use table::Table;
+pub use target::{read_trials, Mapping, Target, Trial, MEASURED, SAMPLES};

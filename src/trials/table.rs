@@ -1,0 +1,198 @@
+//! Time-series tables from OpenSim `.mot`/`.sto` files and plain CSV, validated on read.
+
+use std::path::Path;
+
+/// Columns of numbers with a strictly increasing `time` column.
+#[derive(Debug, Clone)]
+pub struct Table {
+    /// The file it came from, for messages.
+    pub file: String,
+    pub names: Vec<String>,
+    /// One vector per column; `columns[0]` is time, s.
+    pub columns: Vec<Vec<f64>>,
+    /// `inDegrees` from an OpenSim header; None for CSV or when absent.
+    pub in_degrees: Option<bool>,
+}
+
+impl Table {
+    pub fn time(&self) -> &[f64] {
+        &self.columns[0]
+    }
+
+    pub fn rows(&self) -> usize {
+        self.columns[0].len()
+    }
+
+    pub fn column(&self, name: &str) -> Result<&[f64], String> {
+        match self.names.iter().position(|n| n == name) {
+            Some(k) => Ok(&self.columns[k]),
+            None => Err(format!(
+                "{}: no column '{name}' (columns: {})",
+                self.file,
+                self.names.join(", ")
+            )),
+        }
+    }
+
+    /// Linear interpolation of column `k` at time `t` (clamped to the data's span).
+    pub fn interpolate(&self, k: usize, t: f64) -> f64 {
+        interpolate(self.time(), &self.columns[k], t)
+    }
+
+    /// Reads an OpenSim `.mot`/`.sto` (header up to `endheader`) or a CSV file whose first
+    /// line names the columns. The first column must be time.
+    pub fn read(path: &Path) -> Result<Table, String> {
+        let file = path.display().to_string();
+        let text =
+            std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
+        Table::parse(&text, &file)
+    }
+
+    pub fn parse(text: &str, file: &str) -> Result<Table, String> {
+        let lines: Vec<&str> = text.lines().collect();
+        let end = lines
+            .iter()
+            .position(|l| l.trim().eq_ignore_ascii_case("endheader"));
+        let (header, first, csv) = match end {
+            Some(e) => (&lines[..e], e + 1, false),
+            None => (&lines[..0], 0, true),
+        };
+        let in_degrees = header.iter().find_map(|l| {
+            let (k, v) = l.split_once('=')?;
+            (k.trim() == "inDegrees").then(|| v.trim().eq_ignore_ascii_case("yes"))
+        });
+        let split = |l: &str| -> Vec<String> {
+            if csv {
+                l.split(',').map(|s| s.trim().to_string()).collect()
+            } else {
+                l.split_whitespace().map(str::to_string).collect()
+            }
+        };
+        let Some(name_line) = lines.get(first).copied() else {
+            return Err(format!(
+                "{file}: no column-name line{}",
+                if csv { "" } else { " after endheader" }
+            ));
+        };
+        let names = split(name_line);
+        if names.first().map(|n| n.to_ascii_lowercase()) != Some("time".into()) {
+            return Err(format!(
+                "{file}:{}: the first column must be 'time', found '{}'",
+                first + 1,
+                names.first().cloned().unwrap_or_default()
+            ));
+        }
+        let mut columns = vec![Vec::new(); names.len()];
+        for (i, line) in lines.iter().enumerate().skip(first + 1) {
+            if line.trim().is_empty() {
+                continue;
+            }
+            let values = split(line);
+            if values.len() != names.len() {
+                return Err(format!(
+                    "{file}:{}: {} values, but {} columns are named",
+                    i + 1,
+                    values.len(),
+                    names.len()
+                ));
+            }
+            for (k, v) in values.iter().enumerate() {
+                let x: f64 = v.parse().map_err(|_| {
+                    format!(
+                        "{file}:{}: column '{}': '{v}' is not a number",
+                        i + 1,
+                        names[k]
+                    )
+                })?;
+                if !x.is_finite() {
+                    return Err(format!(
+                        "{file}:{}: column '{}' is {v}; remove or fill the gap before importing",
+                        i + 1,
+                        names[k]
+                    ));
+                }
+                columns[k].push(x);
+            }
+            let t = &columns[0];
+            if t.len() > 1 && t[t.len() - 1] <= t[t.len() - 2] {
+                return Err(format!(
+                    "{file}:{}: time {} does not increase (previous {})",
+                    i + 1,
+                    t[t.len() - 1],
+                    t[t.len() - 2]
+                ));
+            }
+        }
+        if columns[0].len() < 2 {
+            return Err(format!("{file}: fewer than two rows of data"));
+        }
+        Ok(Table {
+            file: file.into(),
+            names,
+            columns,
+            in_degrees,
+        })
+    }
+}
+
+/// Linear interpolation of `y(x)` at `t`, clamped to the ends; `x` strictly increasing.
+pub fn interpolate(x: &[f64], y: &[f64], t: f64) -> f64 {
+    if t <= x[0] {
+        return y[0];
+    }
+    let n = x.len();
+    if t >= x[n - 1] {
+        return y[n - 1];
+    }
+    let k = x.partition_point(|&v| v <= t) - 1;
+    let f = (t - x[k]) / (x[k + 1] - x[k]);
+    y[k] + f * (y[k + 1] - y[k])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn opensim_header_and_degrees_flag_are_read() {
+        let t = Table::parse(
+            "Coordinates\nversion=1\ninDegrees=yes\nendheader\ntime\ta\tb\n0\t1\t2\n0.5\t3\t4\n",
+            "x.mot",
+        )
+        .unwrap();
+        assert_eq!(t.in_degrees, Some(true));
+        assert_eq!(t.names, ["time", "a", "b"]);
+        assert_eq!(t.column("b").unwrap(), [2.0, 4.0]);
+        assert!((t.interpolate(1, 0.25) - 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn csv_is_read() {
+        let t = Table::parse("time,knee\n0,1\n1,2\n", "x.csv").unwrap();
+        assert_eq!(t.in_degrees, None);
+        assert_eq!(t.column("knee").unwrap(), [1.0, 2.0]);
+    }
+
+    #[test]
+    fn bad_tables_name_file_line_and_column() {
+        let cases = [
+            ("time,a\n0,1\n0,2\n", "x.csv:3: time 0 does not increase"),
+            ("time,a\n0,1\n1,NaN\n", "x.csv:3: column 'a' is NaN"),
+            ("time,a\n0,1\n1\n", "x.csv:3: 1 values, but 2 columns"),
+            (
+                "time,a\n0,1\n1,abc\n",
+                "x.csv:3: column 'a': 'abc' is not a number",
+            ),
+            (
+                "t,a\n0,1\n1,2\n",
+                "x.csv:1: the first column must be 'time'",
+            ),
+        ];
+        for (text, expect) in cases {
+            let e = Table::parse(text, "x.csv").unwrap_err();
+            assert!(e.starts_with(expect), "{e}");
+        }
+        let t = Table::parse("time,a\n0,1\n1,2\n", "x.csv").unwrap();
+        assert!(t.column("knee").unwrap_err().contains("no column 'knee'"));
+    }
+}

@@ -1,0 +1,293 @@
+//! Measured trials to a fitting target: stance detection, 1 ms resampling, initial states,
+//! ensemble mean and between-trial SD of the paper's 12 measured variables.
+
+use super::table::Table;
+use serde::Deserialize;
+use stance_model::{AxisKind, Model};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The paper's 12 measured variables: ground reaction force on the model's axes (N),
+/// then 9 coordinates (rad).
+pub const MEASURED: [&str; 12] = [
+    "grf_x",
+    "grf_y",
+    "grf_z",
+    "pelvis_somersault",
+    "pelvis_tilt",
+    "pelvis_twist",
+    "hip_flexion",
+    "hip_adduction",
+    "hip_internal_rotation",
+    "knee_extension",
+    "ankle_dorsiflexion",
+    "subtalar_inversion",
+];
+
+/// Samples per trial: 1 ms to 200 ms after heel strike.
+pub const SAMPLES: usize = 200;
+/// s between samples.
+pub const SAMPLE_DT: f64 = 0.001;
+/// Heel strike: first sample with vertical GRF above this, N.
+pub const HEEL_STRIKE_N: f64 = 10.0;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Column {
+    pub column: String,
+    /// +1 or -1.
+    pub sign: f64,
+}
+
+/// Which data column is which model variable, with its sign (see data/mappings/).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Mapping {
+    pub name: String,
+    /// "right" or "left" (documentation; the columns say which).
+    pub foot: String,
+    /// Model coordinate name to data column.
+    pub coordinates: BTreeMap<String, Column>,
+    /// Model axis x, y, z to GRF column.
+    pub grf: BTreeMap<String, Column>,
+    /// Added to the forward (model y) pelvis speed, m/s: a treadmill's belt speed.
+    #[serde(default)]
+    pub forward_speed: f64,
+}
+
+impl Mapping {
+    pub fn read(path: &Path) -> Result<Mapping, String> {
+        let file = path.display().to_string();
+        let text =
+            std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
+        let m: Mapping = serde_yaml::from_str(&text)
+            .map_err(|e| format!("{file}:{}: {e}", e.location().map_or(0, |l| l.line())))?;
+        for (name, c) in m.coordinates.iter().chain(&m.grf) {
+            if c.sign != 1.0 && c.sign != -1.0 {
+                return Err(format!(
+                    "{file}: '{name}': sign must be 1 or -1, not {}",
+                    c.sign
+                ));
+            }
+        }
+        for axis in ["x", "y", "z"] {
+            if !m.grf.contains_key(axis) {
+                return Err(format!(
+                    "{file}: grf has no '{axis}' column; give x, y and z"
+                ));
+            }
+        }
+        Ok(m)
+    }
+}
+
+/// One stance phase resampled in model units.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    /// File and heel-strike time, for reports.
+    pub label: String,
+    /// s, in the data files' time.
+    pub heel_strike: f64,
+    /// Per measured variable ([`MEASURED`] order), [`SAMPLES`] values; NaN where unmapped.
+    pub values: Vec<Vec<f64>>,
+    /// Heel-strike coordinates and speeds, model order and units (unmapped ones 0).
+    pub q0: Vec<f64>,
+    pub u0: Vec<f64>,
+}
+
+/// Stance phases of a vertical-force series: (onset index, end index); onset is the
+/// first sample above the threshold after one at or below it.
+pub fn stance_phases(fz: &[f64]) -> Vec<(usize, usize)> {
+    let mut out = vec![];
+    let mut k = 1;
+    while k < fz.len() {
+        if fz[k] > HEEL_STRIKE_N && fz[k - 1] <= HEEL_STRIKE_N {
+            let end = (k..fz.len()).find(|&j| fz[j] < HEEL_STRIKE_N);
+            if let Some(e) = end {
+                out.push((k, e));
+                k = e;
+                continue;
+            }
+        }
+        k += 1;
+    }
+    out
+}
+
+fn mapped<'a>(table: &'a Table, c: &Column, what: &str) -> Result<(usize, &'a [f64]), String> {
+    let k = table
+        .names
+        .iter()
+        .position(|n| *n == c.column)
+        .ok_or_else(|| {
+            format!(
+                "{}: no column '{}' for {what} (the mapping names it; columns: {})",
+                table.file,
+                c.column,
+                table.names.join(", ")
+            )
+        })?;
+    Ok((k, &table.columns[k]))
+}
+
+/// Every complete stance phase of `grf` as a trial, with kinematics from `kin`.
+pub fn read_trials(
+    model: &Model,
+    kin: &Table,
+    grf: &Table,
+    mapping: &Mapping,
+) -> Result<Vec<Trial>, String> {
+    let axis = |a: &str| mapping.grf.get(a).expect("checked on read");
+    let (_, fz_raw) = mapped(grf, axis("z"), "grf z")?;
+    let fz: Vec<f64> = fz_raw.iter().map(|v| v * axis("z").sign).collect();
+    let phases = stance_phases(&fz);
+    if phases.is_empty() {
+        return Err(format!(
+            "{}: no heel strike (vertical GRF never rises above {HEEL_STRIKE_N} N from below it)",
+            grf.file
+        ));
+    }
+    let mut coords = vec![];
+    for (name, c) in &mapping.coordinates {
+        let i = model.coordinate_index(name).ok_or_else(|| {
+            format!(
+                "mapping '{}': '{name}' is not a coordinate of model '{}'",
+                mapping.name, model.name
+            )
+        })?;
+        let (k, _) = mapped(kin, c, name)?;
+        let scale = match (model.coordinates[i].kind, kin.in_degrees) {
+            (AxisKind::Revolute, Some(true)) => c.sign * std::f64::consts::PI / 180.0,
+            _ => c.sign,
+        };
+        coords.push((i, k, scale));
+    }
+    let grf_cols: Vec<(usize, f64)> = ["x", "y", "z"]
+        .iter()
+        .map(|a| mapped(grf, axis(a), a).map(|(k, _)| (k, axis(a).sign)))
+        .collect::<Result<_, _>>()?;
+    let kin_dt = kin.time()[1] - kin.time()[0];
+    let forward = model.coordinate_index("pelvis_ty");
+    let mut trials = vec![];
+    for (onset, end) in phases {
+        let hs = grf.time()[onset];
+        let duration = grf.time()[end] - hs;
+        if duration < SAMPLES as f64 * SAMPLE_DT - 1e-9 {
+            return Err(format!(
+                "{}: the stance at t = {hs:.3} s lasts {:.0} ms; the fit needs 200 ms of stance",
+                grf.file,
+                duration * 1e3
+            ));
+        }
+        let (t0, t1) = (kin.time()[0], kin.time()[kin.rows() - 1]);
+        if hs < t0 - 1e-9 || hs + 0.2 > t1 + 1e-9 {
+            return Err(format!("{}: kinematics span {t0:.3}-{t1:.3} s does not cover the stance at {hs:.3} s (+200 ms)", kin.file));
+        }
+        let mut values = vec![vec![f64::NAN; SAMPLES]; MEASURED.len()];
+        for (j, &(k, sign)) in grf_cols.iter().enumerate() {
+            for (s, v) in values[j].iter_mut().enumerate() {
+                *v = sign * grf.interpolate(k, hs + (s + 1) as f64 * SAMPLE_DT);
+            }
+        }
+        let mut q0 = vec![0.0; model.nq()];
+        let mut u0 = vec![0.0; model.nq()];
+        for &(i, k, scale) in &coords {
+            let at = |t: f64| scale * kin.interpolate(k, t);
+            q0[i] = at(hs);
+            // Central difference over the data's own sample interval, one-sided where
+            // heel strike is the first kinematic sample; no filtering.
+            let back = if hs - kin_dt >= t0 - 1e-9 {
+                kin_dt
+            } else {
+                0.0
+            };
+            u0[i] = (at(hs + kin_dt) - at(hs - back)) / (kin_dt + back);
+            if let Some(j) = MEASURED
+                .iter()
+                .position(|m| *m == model.coordinates[i].name)
+            {
+                for (s, v) in values[j].iter_mut().enumerate() {
+                    *v = at(hs + (s + 1) as f64 * SAMPLE_DT);
+                }
+            }
+        }
+        if let Some(f) = forward {
+            u0[f] += mapping.forward_speed;
+        }
+        trials.push(Trial {
+            label: format!("{} @ {hs:.3} s", grf.file),
+            heel_strike: hs,
+            values,
+            q0,
+            u0,
+        });
+    }
+    Ok(trials)
+}
+
+/// Ensemble mean and between-trial SD of the measured variables.
+#[derive(Debug, Clone)]
+pub struct Target {
+    /// Indices into [`MEASURED`] of the variables that enter the cost.
+    pub variables: Vec<usize>,
+    /// Per measured variable, [`SAMPLES`] values (NaN for unmapped ones).
+    pub mean: Vec<Vec<f64>>,
+    /// Per measured variable, the between-trial SD per sample.
+    pub sd_per_sample: Vec<Vec<f64>>,
+    /// Per measured variable, SD_j: the between-trial SD averaged over the samples.
+    pub sd: Vec<f64>,
+    /// Variables left out of the cost, with the reason.
+    pub excluded: Vec<(usize, String)>,
+    pub trials: Vec<Trial>,
+}
+
+impl Target {
+    pub fn new(trials: Vec<Trial>) -> Result<Target, String> {
+        if trials.len() < 2 {
+            return Err(format!(
+                "{} trial(s): a between-trial SD needs at least 2",
+                trials.len()
+            ));
+        }
+        let n = trials.len() as f64;
+        let mut mean = vec![vec![0.0; SAMPLES]; MEASURED.len()];
+        let mut sd_per_sample = vec![vec![0.0; SAMPLES]; MEASURED.len()];
+        let mut sd = vec![0.0; MEASURED.len()];
+        let mut variables = vec![];
+        let mut excluded = vec![];
+        for j in 0..MEASURED.len() {
+            for s in 0..SAMPLES {
+                let m = trials.iter().map(|t| t.values[j][s]).sum::<f64>() / n;
+                let var = trials
+                    .iter()
+                    .map(|t| (t.values[j][s] - m).powi(2))
+                    .sum::<f64>()
+                    / (n - 1.0);
+                mean[j][s] = m;
+                sd_per_sample[j][s] = var.sqrt();
+            }
+            sd[j] = sd_per_sample[j].iter().sum::<f64>() / SAMPLES as f64;
+            let scale = mean[j].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if sd[j].is_nan() {
+                excluded.push((j, "not in the data (no mapped column)".into()));
+            } else if sd[j] <= 1e-9 * scale.max(1e-12) {
+                excluded.push((j, format!("does not vary between trials (SD {:.3e}): a locked coordinate; left out of the cost", sd[j])));
+            } else {
+                variables.push(j);
+            }
+        }
+        Ok(Target {
+            variables,
+            mean,
+            sd_per_sample,
+            sd,
+            excluded,
+            trials,
+        })
+    }
+
+    /// The paper's validity limit J < 4 x variables x samples (two SD on average).
+    pub fn validity_limit(&self) -> f64 {
+        4.0 * (self.variables.len() * SAMPLES) as f64
+    }
+}
