@@ -10,6 +10,7 @@
 name: mclean2003
 description: McLean, Su & van den Bogert (2003) sidestep model, right support leg
 gravity: [0.0, 0.0, -9.81]
+subject: {mass_kg: 70.0, height_m: 1.73}   # the paper's subject (Table 1)
 
 segments:
   # Pelvis carries the whole upper body's rotational inertia (Table 1). Origin at the

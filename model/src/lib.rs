@@ -7,6 +7,7 @@
 //! its parent and, in the neutral posture, x to the subject's right, y anterior, z up.
 
 pub mod error;
+pub mod scale;
 pub mod spec;
 pub mod urdf;
 

@@ -27,6 +27,17 @@ pub struct ModelFile {
     pub contacts: Vec<ContactSpec>,
     #[serde(default)]
     pub frames: Vec<FrameSpec>,
+    /// The subject the numbers describe; `stance scale` scales from it.
+    #[serde(default)]
+    pub subject: Option<SubjectSpec>,
+}
+
+/// Body mass and height of the subject a model describes.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubjectSpec {
+    pub mass_kg: f64,
+    pub height_m: f64,
 }
 
 /// A rigid segment. Its frame has its origin at the centre of the joint that connects

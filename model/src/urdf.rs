@@ -912,6 +912,7 @@ impl Importer<'_> {
             joints,
             wobbling_masses: wobbling,
             muscles: vec![],
+            subject: None,
             contacts: vec![],
             frames: vec![],
         })

@@ -1,0 +1,105 @@
+//! Proportional scaling of a model to a new subject's body mass and height.
+//!
+//! The law, with s_m = mass / mass0 and s_l = height / height0:
+//! - lengths (joint origins, centres of mass, contact points, frame origins, segment
+//!   lengths, wobbling rest positions) x s_l;
+//! - masses x s_m; inertias x s_m s_l^2 (geometric similarity at the new mass);
+//! - muscle lengths (L_CEopt, SEE slack, a0) and moment arms of rotational coordinates
+//!   x s_l; Fmax x s_m / s_l (muscle volume follows mass, fibre length follows height, so
+//!   cross-sectional area follows their ratio); width and PEE slack are relative, unchanged;
+//! - contact: stiffness and damping x s_m / s_l (the same relative sole deformation under
+//!   body weight), friction damping and F0 x s_m; wobbling stiffness and damping x s_m
+//!   (the same natural frequency and damping rate).
+
+use crate::{AxisKind, ModelError, ModelFile, SubjectSpec};
+
+/// The model file scaled to `mass_kg` and `height_m`; the file must say its own subject.
+pub fn scale(
+    file: &ModelFile,
+    source: &str,
+    mass_kg: f64,
+    height_m: f64,
+) -> Result<ModelFile, ModelError> {
+    let fail = |message: String, hint: &str| ModelError {
+        kind: crate::ErrorKind::InvalidValue,
+        file: source.into(),
+        line: None,
+        item: "subject".into(),
+        message,
+        hint: hint.into(),
+    };
+    let Some(subject) = file.subject else {
+        return Err(fail(
+            "the model file does not say the mass and height of its subject".into(),
+            "add `subject: {mass_kg: .., height_m: ..}`",
+        ));
+    };
+    for (what, v) in [("mass", mass_kg), ("height", height_m)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(fail(
+                format!("target {what} {v} is not a positive number"),
+                "give --mass in kg and --height in m",
+            ));
+        }
+    }
+    let sm = mass_kg / subject.mass_kg;
+    let sl = height_m / subject.height_m;
+    let mut f = file.clone();
+    let len = |v: &mut [f64; 3]| v.iter_mut().for_each(|x| *x *= sl);
+    for s in &mut f.segments {
+        s.mass *= sm;
+        len(&mut s.com);
+        s.length *= sl;
+        let i = &mut s.inertia;
+        for v in [
+            &mut i.xx, &mut i.yy, &mut i.zz, &mut i.xy, &mut i.xz, &mut i.yz,
+        ] {
+            *v *= sm * sl * sl;
+        }
+    }
+    let mut translational = vec![];
+    for j in &mut f.joints {
+        len(&mut j.origin);
+        translational.extend(
+            j.axes
+                .iter()
+                .filter(|a| a.kind == AxisKind::Prismatic)
+                .map(|a| a.coordinate.clone()),
+        );
+    }
+    for w in &mut f.wobbling_masses {
+        w.mass *= sm;
+        len(&mut w.position);
+        w.stiffness
+            .iter_mut()
+            .chain(w.damping.iter_mut())
+            .for_each(|x| *x *= sm);
+        translational.extend(["x", "y", "z"].iter().map(|a| format!("{}_{a}", w.name)));
+    }
+    for m in &mut f.muscles {
+        m.fmax *= sm / sl;
+        m.lce_opt *= sl;
+        m.see_slack *= sl;
+        m.a0 *= sl;
+        for (coord, arm) in m.moment_arms.iter_mut() {
+            // A moment arm on a translation is dimensionless: it does not scale.
+            if !translational.contains(coord) {
+                *arm *= sl;
+            }
+        }
+    }
+    for c in &mut f.contacts {
+        c.stiffness *= sm / sl;
+        c.damping *= sm / sl;
+        c.friction_damping *= sm;
+        c.friction_f0 *= sm;
+        c.points.iter_mut().for_each(|p| len(&mut p.position));
+    }
+    f.frames.iter_mut().for_each(|fr| len(&mut fr.origin));
+    f.subject = Some(SubjectSpec { mass_kg, height_m });
+    f.description = format!(
+        "{} (scaled from {:.2} kg, {:.3} m to {mass_kg:.2} kg, {height_m:.3} m by stance scale)",
+        file.description, subject.mass_kg, subject.height_m
+    );
+    Ok(f)
+}

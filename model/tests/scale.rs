@@ -1,0 +1,46 @@
+use stance_model::{scale::scale, Model};
+
+fn reference() -> Model {
+    Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/mclean2003.yaml")).unwrap()
+}
+
+#[test]
+fn scaling_to_the_same_subject_changes_nothing() {
+    let m = reference();
+    let same = scale(&m.file, "ref", 70.0, 1.73).unwrap();
+    let back = Model::from_yaml(&serde_yaml::to_string(&same).unwrap(), "scaled").unwrap();
+    assert_eq!(back.parameters(), m.parameters());
+}
+
+#[test]
+fn scaled_model_has_the_new_mass_and_proportional_geometry() {
+    let m = reference();
+    let (mass, height) = (72.84, 1.768);
+    let scaled = scale(&m.file, "ref", mass, height).unwrap();
+    let s = Model::from_yaml(&serde_yaml::to_string(&scaled).unwrap(), "scaled").unwrap();
+    assert!((s.total_mass() - mass).abs() < 1e-9, "{}", s.total_mass());
+    let sl = height / 1.73;
+    let knee = |m: &Model| m.joints[m.segment_index("tibia").unwrap()].origin[2];
+    assert!((knee(&s) / knee(&m) - sl).abs() < 1e-12);
+    let sm = mass / 70.0;
+    let fem = |m: &Model| m.segments[m.segment_index("femur").unwrap()].inertia[(0, 0)];
+    assert!((fem(&s) / fem(&m) - sm * sl * sl).abs() < 1e-12);
+    // Muscles still reach Fmax geometry at the same angles: a0 and lengths scale alike.
+    for (a, b) in s.muscles.iter().zip(&m.muscles) {
+        assert!((a.a0 / b.a0 - sl).abs() < 1e-12 && (a.lce_opt / b.lce_opt - sl).abs() < 1e-12);
+        assert!((a.fmax / b.fmax - sm / sl).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn scaling_needs_a_subject_and_positive_targets() {
+    let m = reference();
+    let mut no_subject = m.file.clone();
+    no_subject.subject = None;
+    assert!(scale(&no_subject, "x", 70.0, 1.7)
+        .unwrap_err()
+        .to_string()
+        .contains("subject"));
+    assert!(scale(&m.file, "x", f64::NAN, 1.7).is_err());
+    assert!(scale(&m.file, "x", 70.0, -1.0).is_err());
+}
