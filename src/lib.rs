@@ -2,4 +2,5 @@
 //! benchmarks share them.
 
 pub mod cli;
+pub mod fit;
 pub mod trials;

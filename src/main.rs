@@ -1,7 +1,8 @@
-//! The stance command line: validate models, export them, generate and compare dynamics.
+//! The stance command line: validate models, export them, generate and compare dynamics,
+//! simulate.
 
 use clap::{Parser, Subcommand};
-use stance::cli::{bench, check, dynamics_cmd};
+use stance::cli::{bench, check, dynamics_cmd, simulate_cmd};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -43,6 +44,23 @@ enum Command {
         #[arg(long, default_value = "generic")]
         engine: String,
     },
+    /// Simulate 200 ms of stance from a heel-strike state under given muscle stimulations;
+    /// write OpenSim .mot/.sto, CSV and PNG plots, and print a summary.
+    Simulate {
+        /// Model file [default: the bundled model/mclean2003.yaml].
+        model: Option<PathBuf>,
+        /// Controls YAML: stimulation 0..1 of every control group at 0, 50, 100, 150, 200 ms
+        /// and wobbling-mass stiffness/damping [default: the bundled data/sidestep/controls.yaml].
+        #[arg(long)]
+        controls: Option<PathBuf>,
+        /// Heel-strike YAML: coordinates (deg, m) and speeds (deg/s, m/s) by name
+        /// [default: the bundled data/sidestep/heelstrike.yaml].
+        #[arg(long)]
+        initial: Option<PathBuf>,
+        /// Output folder, created if missing [default: results/simulate].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Time generated against generic dynamics on this machine (per call) and print the ratios.
     Bench {
         /// Seconds to spend per measurement.
@@ -62,6 +80,17 @@ fn main() -> ExitCode {
             state,
             engine,
         } => dynamics_cmd::run(&model, &state, &engine),
+        Command::Simulate {
+            model,
+            controls,
+            initial,
+            out,
+        } => simulate_cmd::run(
+            model.as_deref(),
+            controls.as_deref(),
+            initial.as_deref(),
+            out.as_deref(),
+        ),
         Command::Bench { seconds } => bench::run(seconds),
     };
     match result {

@@ -148,6 +148,10 @@ fn export_urdf_writes_a_file_a_urdf_parser_reads() {
     let robot = urdf_rs::read_file(&out).expect("urdf-rs reads the export");
     assert_eq!(robot.joints.len(), 18);
     let o = stance(&["check", out.to_str().unwrap()]);
-    assert!(o.status.success(), "check reads the URDF back: {}", stderr(&o));
+    assert!(
+        o.status.success(),
+        "check reads the URDF back: {}",
+        stderr(&o)
+    );
     assert!(stdout(&o).contains("18 DOF"));
 }

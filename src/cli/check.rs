@@ -6,9 +6,14 @@ use std::path::Path;
 
 /// Loads a YAML model file, or a URDF skeleton when the file ends in `.urdf`.
 pub fn load(path: &Path) -> Result<Model, String> {
-    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("urdf")) {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        return stance_model::urdf::from_urdf(&text, &path.display().to_string()).map_err(|e| e.to_string());
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("urdf"))
+    {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        return stance_model::urdf::from_urdf(&text, &path.display().to_string())
+            .map_err(|e| e.to_string());
     }
     Model::load(path).map_err(|e| e.to_string())
 }

@@ -4,3 +4,5 @@ pub mod bench;
 pub mod check;
 pub mod dynamics_cmd;
 pub mod output;
+pub mod simfiles;
+pub mod simulate_cmd;

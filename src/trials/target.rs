@@ -96,18 +96,20 @@ pub struct Trial {
 }
 
 /// Stance phases of a vertical-force series: (onset index, end index); onset is the
-/// first sample above the threshold after one at or below it.
+/// first sample above the threshold after one at or below it, end the first later sample
+/// below it (or the last sample).
 pub fn stance_phases(fz: &[f64]) -> Vec<(usize, usize)> {
     let mut out = vec![];
     let mut k = 1;
     while k < fz.len() {
         if fz[k] > HEEL_STRIKE_N && fz[k - 1] <= HEEL_STRIKE_N {
-            let end = (k..fz.len()).find(|&j| fz[j] < HEEL_STRIKE_N);
-            if let Some(e) = end {
-                out.push((k, e));
-                k = e;
-                continue;
-            }
+            // A stance still running at the end of the file ends there.
+            let e = (k..fz.len())
+                .find(|&j| fz[j] < HEEL_STRIKE_N)
+                .unwrap_or(fz.len() - 1);
+            out.push((k, e));
+            k = e;
+            continue;
         }
         k += 1;
     }
