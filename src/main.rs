@@ -62,6 +62,19 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Time generated against generic dynamics on this machine (per call) and print the ratios.
+    /// Scale a model to a new subject's body mass and height (law: model/src/scale.rs).
+    Scale {
+        model: PathBuf,
+        /// Body mass, kg.
+        #[arg(long)]
+        mass: f64,
+        /// Body height, m.
+        #[arg(long)]
+        height: f64,
+        /// The scaled model file to write.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     Bench {
         /// Seconds to spend per measurement.
         #[arg(long, default_value_t = 0.5)]
@@ -70,6 +83,11 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // SAFETY: called first, before any thread exists; SIG_DFL is a valid disposition.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Check { model } => check::run(&model),
@@ -91,6 +109,12 @@ fn main() -> ExitCode {
             initial.as_deref(),
             out.as_deref(),
         ),
+        Command::Scale {
+            model,
+            mass,
+            height,
+            output,
+        } => stance::cli::scale_cmd::run(&model, mass, height, &output),
         Command::Bench { seconds } => bench::run(seconds),
     };
     match result {

@@ -4,5 +4,6 @@ pub mod bench;
 pub mod check;
 pub mod dynamics_cmd;
 pub mod output;
+pub mod scale_cmd;
 pub mod simfiles;
 pub mod simulate_cmd;
