@@ -75,6 +75,16 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Make the SYNTHETIC sidestep data set (OpenSim .mot files and the truth) from the reference model.
+    Synth {
+        /// Output folder (default: the bundled data/synthetic_sidestep).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, default_value_t = 10)]
+        trials: usize,
+        #[arg(long, default_value_t = 2003)]
+        seed: u64,
+    },
     Bench {
         /// Seconds to spend per measurement.
         #[arg(long, default_value_t = 0.5)]
@@ -115,6 +125,11 @@ fn main() -> ExitCode {
             height,
             output,
         } => stance::cli::scale_cmd::run(&model, mass, height, &output),
+        Command::Synth { out, trials, seed } => stance::cli::synth_cmd::run(
+            &out.unwrap_or_else(stance::cli::synth_cmd::default_out),
+            trials,
+            seed,
+        ),
         Command::Bench { seconds } => bench::run(seconds),
     };
     match result {

@@ -160,10 +160,28 @@ fn export_urdf_writes_a_file_a_urdf_parser_reads() {
 fn scale_writes_a_valid_model_of_the_new_subject() {
     let dir = temp_dir("scale");
     let out = dir.join("subject01.yaml");
-    let o = stance(&["scale", &reference(), "--mass", "72.84", "--height", "1.768", "-o", out.to_str().unwrap()]);
+    let o = stance(&[
+        "scale",
+        &reference(),
+        "--mass",
+        "72.84",
+        "--height",
+        "1.768",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let m = stance_model::Model::load(&out).unwrap();
     assert!((m.total_mass() - 72.84).abs() < 1e-9);
-    let o = stance(&["scale", &reference(), "--mass", "-3", "--height", "1.7", "-o", out.to_str().unwrap()]);
+    let o = stance(&[
+        "scale",
+        &reference(),
+        "--mass",
+        "-3",
+        "--height",
+        "1.7",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
     assert!(!o.status.success() && stderr(&o).contains("mass"));
 }

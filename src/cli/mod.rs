@@ -7,3 +7,4 @@ pub mod output;
 pub mod scale_cmd;
 pub mod simfiles;
 pub mod simulate_cmd;
+pub mod synth_cmd;

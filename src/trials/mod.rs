@@ -4,4 +4,6 @@ pub mod table;
 pub mod target;
 
 pub use table::Table;
-pub use target::{read_trials, Mapping, Target, Trial, MEASURED, SAMPLES};
+pub use target::{
+    read_dataset, read_trials, DatasetFile, Mapping, Target, Trial, MEASURED, SAMPLES,
+};

@@ -293,3 +293,42 @@ impl Target {
         4.0 * (self.variables.len() * SAMPLES) as f64
     }
 }
+
+/// A data set file: the mapping and the (kinematics, GRF) file pairs, paths relative to it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetFile {
+    pub description: String,
+    /// True for data made by stance itself; every report then says SYNTHETIC.
+    #[serde(default)]
+    pub synthetic: bool,
+    pub mapping: String,
+    pub trials: Vec<TrialFiles>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrialFiles {
+    pub kinematics: String,
+    pub grf: String,
+}
+
+/// Reads a data set: every stance of every file pair becomes a trial.
+pub fn read_dataset(
+    model: &Model,
+    path: &Path,
+) -> Result<(DatasetFile, Mapping, Vec<Trial>), String> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
+    let ds: DatasetFile = serde_yaml::from_str(&text)
+        .map_err(|e| format!("{file}:{}: {e}", e.location().map_or(0, |l| l.line())))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mapping = Mapping::read(&dir.join(&ds.mapping))?;
+    let mut trials = vec![];
+    for pair in &ds.trials {
+        let kin = Table::read(&dir.join(&pair.kinematics))?;
+        let grf = Table::read(&dir.join(&pair.grf))?;
+        trials.extend(read_trials(model, &kin, &grf, &mapping)?);
+    }
+    Ok((ds, mapping, trials))
+}

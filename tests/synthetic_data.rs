@@ -1,0 +1,56 @@
+//! The bundled SYNTHETIC sidestep data set: it imports like real data and looks like a sidestep.
+
+use stance::trials::{read_dataset, Target, MEASURED};
+use stance_model::Model;
+use std::path::Path;
+
+fn target() -> (Model, Target, bool) {
+    let model = Model::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/model/mclean2003.yaml"
+    ))
+    .unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/synthetic_sidestep/dataset.yaml");
+    let (ds, _, trials) = read_dataset(&model, &path).unwrap();
+    (model, Target::new(trials).unwrap(), ds.synthetic)
+}
+
+fn series<'a>(t: &'a Target, name: &str) -> &'a [f64] {
+    &t.mean[MEASURED.iter().position(|m| *m == name).unwrap()]
+}
+
+#[test]
+fn synthetic_data_set_imports_ten_labelled_trials_with_every_variable() {
+    let (_, t, synthetic) = target();
+    assert!(synthetic, "the data set must say it is synthetic");
+    assert_eq!(t.trials.len(), 10);
+    assert_eq!(t.variables.len(), 12, "excluded: {:?}", t.excluded);
+    assert_eq!(t.validity_limit(), 9600.0);
+}
+
+#[test]
+fn synthetic_data_looks_like_a_sidestep() {
+    let (m, t, _) = target();
+    let bw = m.total_mass() * 9.81;
+    let knee: Vec<f64> = series(&t, "knee_extension")
+        .iter()
+        .map(|v| v.to_degrees())
+        .collect();
+    assert!(
+        knee[0] < -15.0 && knee[0] > -32.0,
+        "knee at contact {}",
+        knee[0]
+    );
+    let most = knee.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!((-70.0..=-50.0).contains(&most), "most flexed {most}");
+    let fz_peak = series(&t, "grf_z").iter().cloned().fold(0.0, f64::max) / bw;
+    assert!(
+        (1.5..=3.0).contains(&fz_peak),
+        "vertical GRF peak {fz_peak} BW"
+    );
+    let ml_impulse: f64 = series(&t, "grf_x").iter().sum::<f64>() * 1e-3;
+    assert!(
+        ml_impulse < 0.0,
+        "medio-lateral impulse {ml_impulse} N s must push towards the cut (-x, left)"
+    );
+}
