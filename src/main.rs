@@ -85,6 +85,34 @@ enum Command {
         #[arg(long, default_value_t = 2003)]
         seed: u64,
     },
+    /// Fit the 61 parameters (stimulation nodes, pelvis wobbling mass) to a data set's mean trial.
+    Fit {
+        /// Data-set file listing the trials (default: the bundled SYNTHETIC sidestep).
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// anneal (Goffe et al. 1994) or cmaes.
+        #[arg(long, default_value = "anneal")]
+        method: String,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 60_000)]
+        max_evaluations: u64,
+        /// Stop when the best J has not fallen 1% within this many simulations.
+        #[arg(long, default_value_t = 3_000)]
+        stall: u64,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue from OUT/checkpoint.json.
+        #[arg(long)]
+        resume: bool,
+        /// Simulations between checkpoints.
+        #[arg(long, default_value_t = 500)]
+        checkpoint_every: u64,
+        #[arg(long)]
+        quiet: bool,
+    },
     Bench {
         /// Seconds to spend per measurement.
         #[arg(long, default_value_t = 0.5)]
@@ -130,6 +158,33 @@ fn main() -> ExitCode {
             trials,
             seed,
         ),
+        Command::Fit {
+            dataset,
+            model,
+            method,
+            seed,
+            max_evaluations,
+            stall,
+            out,
+            resume,
+            checkpoint_every,
+            quiet,
+        } => {
+            let opts = stance::cli::fit_cmd::FitOptions {
+                model: model.unwrap_or_else(stance::cli::simulate_cmd::default_model),
+                dataset: dataset
+                    .unwrap_or_else(|| stance::cli::synth_cmd::default_out().join("dataset.yaml")),
+                out: out.unwrap_or_else(stance::cli::fit_cmd::default_out),
+                method,
+                seed,
+                max_evaluations,
+                stall_evaluations: stall,
+                resume,
+                checkpoint_every,
+                quiet,
+            };
+            stance::cli::fit_cmd::run(&opts).map(|_| ())
+        }
         Command::Bench { seconds } => bench::run(seconds),
     };
     match result {

@@ -1,0 +1,269 @@
+//! `stance fit`: the 61 parameters (stimulation nodes, pelvis wobbling-mass values) that
+//! make the simulation reproduce a data set's mean trial, by simulated annealing or CMA-ES,
+//! in parallel, with a progress bar, periodic checkpoints and `--resume`.
+
+use crate::cli::check::load;
+use crate::cli::output::write_atomic;
+use crate::fit::cost::{Layout, Problem};
+use crate::fit::optimize::{
+    self, AnnealConfig, Checkpoint, CmaesConfig, Method, Minimizer, Objective, Optimizer, Outcome,
+    Progress, Settings,
+};
+use crate::trials::{read_dataset, Target, MEASURED, SAMPLES};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde_json::json;
+use stance_model::Model;
+use stance_runtime::simulate::{RunConfig, Simulator, Trajectory, NODE_TIMES};
+use stance_runtime::Dynamics;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What a fit is asked to do.
+#[derive(Debug, Clone)]
+pub struct FitOptions {
+    pub model: PathBuf,
+    pub dataset: PathBuf,
+    pub out: PathBuf,
+    /// `anneal` or `cmaes`.
+    pub method: String,
+    pub seed: u64,
+    pub max_evaluations: u64,
+    /// Evaluations without a 1% fall of the best J before stopping.
+    pub stall_evaluations: u64,
+    pub resume: bool,
+    pub checkpoint_every: u64,
+    pub quiet: bool,
+}
+
+/// A generic start: every stimulation 0.2, wobbling values mid-range (not the truth).
+pub fn generic_start(layout: &Layout) -> Vec<f64> {
+    let mut x = vec![0.2; NODE_TIMES.len() * layout.groups];
+    for _ in &layout.wobbling {
+        x.extend([40_000.0; 3]);
+        x.extend([500.0; 3]);
+    }
+    x
+}
+
+struct SimObjective<'p, 'a, D: Dynamics> {
+    problem: &'p Problem<'a, D>,
+}
+
+impl<D: Dynamics> Objective for SimObjective<'_, '_, D> {
+    fn evaluate(&self, batch: &[Vec<f64>], out: &mut [f64]) {
+        let p = self.problem;
+        let values: Vec<f64> = batch
+            .par_iter()
+            .map_init(
+                || (Simulator::new(p.model, p.dynamics), Trajectory::default()),
+                |(sim, traj), x| p.cost(sim, x, traj),
+            )
+            .collect();
+        out.copy_from_slice(&values);
+    }
+}
+
+fn method(name: &str) -> Result<Method, String> {
+    match name {
+        "anneal" => Ok(Method::Anneal(AnnealConfig::quick())),
+        "cmaes" => Ok(Method::Cmaes(CmaesConfig::default())),
+        other => Err(format!("unknown method '{other}': use anneal or cmaes")),
+    }
+}
+
+fn progress_bar(max: u64, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(max);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} sims {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+fn message(p: &Progress, rate: f64) -> String {
+    let mut m = format!("best J {:.1}", p.best_f);
+    if let Some(t) = p.temperature {
+        let _ = write!(m, "  T {t:.3e}");
+    }
+    if let Some(s) = p.sigma {
+        let _ = write!(m, "  sigma {s:.3e}");
+    }
+    let _ = write!(m, "  {rate:.0} sims/s");
+    m
+}
+
+/// Loads the data set and runs the fit with the generated code of the model.
+pub fn run(opts: &FitOptions) -> Result<PathBuf, String> {
+    let model = load(&opts.model)?;
+    struct Go<'a>(&'a FitOptions, &'a Model);
+    impl stance_generated::Visitor for Go<'_> {
+        type Output = Result<PathBuf, String>;
+        fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
+            fit_with(self.0, self.1, d)
+        }
+    }
+    match stance_generated::visit_param(&model, Go(opts, &model)) {
+        Some(result) => result?,
+        None => {
+            println!(
+                "note: no generated code for model '{}'; fitting with the generic dynamics",
+                model.name
+            );
+            fit_with(
+                opts,
+                &model,
+                &stance_runtime::GenericDynamics::new(model.clone()),
+            )
+        }
+    }
+}
+
+fn fit_with<D: Dynamics>(
+    opts: &FitOptions,
+    model: &Model,
+    dynamics: &D,
+) -> Result<PathBuf, String> {
+    let (dataset, _, trials) = read_dataset(model, &opts.dataset)?;
+    let target = Target::new(trials)?;
+    let problem = Problem::new(model, dynamics, &target, RunConfig::new(model, 0.0));
+    let layout = problem.layout.clone();
+    let (lower, upper) = layout.bounds();
+    std::fs::create_dir_all(&opts.out)
+        .map_err(|e| format!("{}: cannot create: {e}", opts.out.display()))?;
+    let checkpoint = Checkpoint {
+        path: opts.out.join("checkpoint.json"),
+        every: opts.checkpoint_every,
+    };
+    let mut optimizer = if opts.resume {
+        let o = optimize::resume(&checkpoint.path)?;
+        println!(
+            "resuming from {} ({} simulations done)",
+            checkpoint.path.display(),
+            o.evaluations()
+        );
+        o
+    } else {
+        let mut settings = Settings::new(lower, upper, generic_start(&layout), opts.seed);
+        settings.stop.max_evaluations = opts.max_evaluations;
+        settings.stop.stall_evaluations = opts.stall_evaluations;
+        Optimizer::new(settings, method(&opts.method)?)?
+    };
+    let label = if dataset.synthetic {
+        "SYNTHETIC data"
+    } else {
+        "measured data"
+    };
+    println!("fitting {} parameters of '{}' to {} trials of {} ({}), {} variables x {SAMPLES} samples; validity limit J < {:.0}", layout.len(), model.name, target.trials.len(), opts.dataset.display(), label, target.variables.len(), target.validity_limit());
+    for (j, why) in &target.excluded {
+        println!("  left out: {}: {why}", MEASURED[*j]);
+    }
+    let bar = progress_bar(opts.max_evaluations, opts.quiet);
+    let start = Instant::now();
+    let done_before = optimizer.evaluations();
+    let objective = SimObjective { problem: &problem };
+    let outcome = optimizer.run(&objective, Some(&checkpoint), |p| {
+        let rate = (p.evaluations - done_before) as f64 / start.elapsed().as_secs_f64().max(1e-9);
+        bar.set_position(p.evaluations);
+        bar.set_message(message(p, rate));
+    })?;
+    bar.finish();
+    let seconds = start.elapsed().as_secs_f64();
+    write_results(
+        opts,
+        model,
+        &problem,
+        &outcome,
+        &dataset.description,
+        dataset.synthetic,
+        seconds,
+        outcome.evaluations - done_before,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_results<D: Dynamics>(
+    opts: &FitOptions,
+    model: &Model,
+    problem: &Problem<'_, D>,
+    outcome: &Outcome,
+    description: &str,
+    synthetic: bool,
+    seconds: f64,
+    new_evaluations: u64,
+) -> Result<PathBuf, String> {
+    let layout = &problem.layout;
+    let mut cfg = problem.base.clone();
+    layout.apply(&outcome.best_x, &mut cfg);
+    let limit = problem.target.validity_limit();
+    let result = json!({
+        "data": if synthetic { "SYNTHETIC" } else { "measured" },
+        "dataset": opts.dataset.display().to_string(),
+        "dataset_description": description,
+        "model": opts.model.display().to_string(),
+        "cost_J": outcome.best_f,
+        "validity_limit": limit,
+        "valid": outcome.best_f < limit,
+        "variables": problem.target.variables.iter().map(|&j| MEASURED[j]).collect::<Vec<_>>(),
+        "evaluations": outcome.evaluations,
+        "seconds_this_run": seconds,
+        "simulations_per_second": new_evaluations as f64 / seconds.max(1e-9),
+        "stop": outcome.stop,
+        "seed": outcome.settings.seed,
+        "optimizer": outcome,
+        "parameter_names": layout.names(model),
+        "parameters": outcome.best_x,
+    });
+    let fit_path = opts.out.join("fit.json");
+    write_atomic(
+        &fit_path,
+        &serde_json::to_string_pretty(&result).expect("JSON values serialise"),
+    )?;
+    write_atomic(
+        &opts.out.join("controls.yaml"),
+        &controls_yaml(model, &cfg, outcome.best_f, synthetic),
+    )?;
+    println!(
+        "J = {:.1} ({} the validity limit {limit:.0}) after {} simulations; {:.0} simulations/s; results in {}",
+        outcome.best_f,
+        if outcome.best_f < limit { "below" } else { "NOT below" },
+        outcome.evaluations,
+        new_evaluations as f64 / seconds.max(1e-9),
+        opts.out.display()
+    );
+    Ok(fit_path)
+}
+
+/// The fitted controls in the format of data/sidestep/controls.yaml, for `stance simulate`.
+pub fn controls_yaml(model: &Model, cfg: &RunConfig, cost: f64, synthetic: bool) -> String {
+    let mut s = format!("# Controls fitted by `stance fit` (J = {cost:.1}){}.\nnode_times_ms: [0, 50, 100, 150, 200]\n\nstimulation:\n", if synthetic { " to SYNTHETIC data" } else { "" });
+    for (g, name) in model.groups.iter().enumerate() {
+        let v = &cfg.controls.values[g];
+        let _ = writeln!(
+            s,
+            "  {name}: [{:.6}, {:.6}, {:.6}, {:.6}, {:.6}]",
+            v[0], v[1], v[2], v[3], v[4]
+        );
+    }
+    s.push_str("\nwobbling:\n");
+    for (w, (k, b)) in model
+        .wobbling
+        .iter()
+        .zip(&cfg.wobbling)
+        .filter(|(w, _)| w.fitted)
+    {
+        let name = &model.segments[w.segment].name;
+        let _ = writeln!(s, "  {name}:\n    stiffness_N_per_m: [{:.3}, {:.3}, {:.3}]\n    damping_N_s_per_m: [{:.3}, {:.3}, {:.3}]", k[0], k[1], k[2], b[0], b[1], b[2]);
+    }
+    s
+}
+
+/// Default output folder of a fit.
+pub fn default_out() -> PathBuf {
+    Path::new("results/fit").to_path_buf()
+}
