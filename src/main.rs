@@ -113,6 +113,30 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Validate a fit: Table 3, knee-load peaks, plots like Figs 4, 6 and 7, a Markdown report.
+    Validate {
+        /// The fit's result file (default results/fit/fit.json).
+        #[arg(long)]
+        fit: Option<PathBuf>,
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Results folder (default results/validate).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The whole pipeline on the bundled SYNTHETIC sidestep: quick fit, validation, knee loads.
+    Pipeline {
+        /// Simulations the quick fit may use.
+        #[arg(long, default_value_t = 4_000)]
+        max_evaluations: u64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Results folder (default results/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     Bench {
         /// Seconds to spend per measurement.
         #[arg(long, default_value_t = 0.5)]
@@ -184,6 +208,47 @@ fn main() -> ExitCode {
                 quiet,
             };
             stance::cli::fit_cmd::run(&opts).map(|_| ())
+        }
+        Command::Validate {
+            fit,
+            dataset,
+            model,
+            out,
+        } => stance::cli::validate_cmd::run(
+            &model.unwrap_or_else(stance::cli::simulate_cmd::default_model),
+            &dataset.unwrap_or_else(|| stance::cli::synth_cmd::default_out().join("dataset.yaml")),
+            &fit.unwrap_or_else(|| stance::cli::fit_cmd::default_out().join("fit.json")),
+            &out.unwrap_or_else(|| PathBuf::from("results/validate")),
+        )
+        .map(|_| ()),
+        Command::Pipeline {
+            max_evaluations,
+            seed,
+            out,
+        } => {
+            let out = out.unwrap_or_else(|| PathBuf::from("results"));
+            let opts = stance::cli::fit_cmd::FitOptions {
+                model: stance::cli::simulate_cmd::default_model(),
+                dataset: stance::cli::synth_cmd::default_out().join("dataset.yaml"),
+                out: out.join("fit"),
+                method: "anneal".into(),
+                seed,
+                max_evaluations,
+                stall_evaluations: 3_000,
+                resume: false,
+                checkpoint_every: 500,
+                quiet: false,
+            };
+            stance::cli::fit_cmd::run(&opts)
+                .and_then(|fit| {
+                    stance::cli::validate_cmd::run(
+                        &opts.model,
+                        &opts.dataset,
+                        &fit,
+                        &out.join("validate"),
+                    )
+                })
+                .map(|report| println!("report: {}", report.display()))
         }
         Command::Bench { seconds } => bench::run(seconds),
     };

@@ -9,3 +9,4 @@ pub mod scale_cmd;
 pub mod simfiles;
 pub mod simulate_cmd;
 pub mod synth_cmd;
+pub mod validate_cmd;

@@ -363,7 +363,7 @@ const FONT: &str = "sans-serif";
 
 /// Registers the font compiled into the binary (DejaVu Sans, from the `dejavu` crate)
 /// with plotters' ab_glyph text renderer: no system fonts are needed.
-fn register_font() -> Result<(), String> {
+pub(crate) fn register_font() -> Result<(), String> {
     static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *ONCE.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
@@ -375,10 +375,10 @@ fn register_font() -> Result<(), String> {
     }
 }
 
-type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
 /// One panel: lines over time (ms) with a caption, axis labels and a legend.
-fn panel(
+pub(crate) fn panel(
     area: &Area<'_>,
     caption: &str,
     y_desc: &str,
@@ -479,14 +479,14 @@ fn panel(
     Ok(())
 }
 
-const COLORS: [RGBColor; 3] = [
+pub(crate) const COLORS: [RGBColor; 3] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
 ];
 
 /// Draws a figure into `tmp` (a PNG path), calling `draw` on its root area.
-fn figure(
+pub(crate) fn figure(
     tmp: &Path,
     size: (u32, u32),
     title: &str,
@@ -693,7 +693,7 @@ pub fn summary(model: &Model, o: &Outcome) -> String {
 
 /// Temporary name of an output in the same folder, with the real extension last so
 /// that plotters picks the right encoder.
-fn temp_path(path: &Path) -> PathBuf {
+pub(crate) fn temp_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

@@ -1,0 +1,487 @@
+//! `stance validate`: how valid a fit is, as the paper reports it: Table 3 (RMS fit/SD and
+//! prediction/SD over 200 and 100 ms), knee-load peaks with times (Fig. 7), plots like
+//! Figs. 4 and 6, and a Markdown summary in a results folder.
+
+use crate::cli::check::load;
+use crate::cli::output::write_atomic;
+use crate::cli::simulate_cmd::{figure, panel, register_font, temp_path, COLORS};
+use crate::fit::cost::{rms_over_sd, simulated_variables, Problem};
+use crate::trials::{read_dataset, Target, MEASURED, SAMPLES};
+use plotters::prelude::*;
+use stance_model::Model;
+use stance_runtime::simulate::{RunConfig, Simulator, Trajectory};
+use stance_runtime::Dynamics;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The paper's Table 3 for one variable.
+#[derive(Debug, Clone, Copy)]
+pub struct Row {
+    pub fit: f64,
+    pub pred_200: f64,
+    pub pred_100: f64,
+}
+
+/// A knee-load extreme: value and time (ms).
+#[derive(Debug, Clone, Copy)]
+pub struct Peak {
+    pub value: f64,
+    pub time_ms: f64,
+}
+
+/// Maximum and minimum of knee-load column `k` (layout of `Trajectory::knee`).
+pub fn knee_peaks(traj: &Trajectory, k: usize) -> (Peak, Peak) {
+    let mut max = Peak {
+        value: f64::NEG_INFINITY,
+        time_ms: 0.0,
+    };
+    let mut min = Peak {
+        value: f64::INFINITY,
+        time_ms: 0.0,
+    };
+    for s in 0..traj.len() {
+        let v = traj.knee[6 * s + k];
+        let t = traj.time[s] * 1e3;
+        if v > max.value {
+            max = Peak {
+                value: v,
+                time_ms: t,
+            };
+        }
+        if v < min.value {
+            min = Peak {
+                value: v,
+                time_ms: t,
+            };
+        }
+    }
+    (max, min)
+}
+
+/// Everything `validate` computes.
+pub struct Validation {
+    pub rows: Vec<Option<Row>>,
+    pub fitted: Vec<Vec<f64>>,
+    /// Per variable and sample: RMS over trials of the prediction error (physical units).
+    pub pred_error: Vec<Vec<f64>>,
+    pub traj: Trajectory,
+    pub cost: f64,
+    pub failed_predictions: Vec<String>,
+}
+
+/// Table 3 and the fitted trajectory of parameters `x`.
+pub fn validate<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64]) -> Result<Validation, String> {
+    let (model, target) = (problem.model, problem.target);
+    let mut sim = Simulator::new(model, problem.dynamics);
+    let mut traj = Trajectory::default();
+    problem
+        .simulate(&mut sim, x, &problem.q0, &problem.u0, &mut traj)
+        .map_err(|e| format!("the fitted simulation fails: {e}"))?;
+    let fitted = simulated_variables(model, &traj);
+    let cost = crate::fit::cost::cost(target, &fitted);
+    let mut sq = vec![vec![0.0; SAMPLES]; MEASURED.len()];
+    let mut n = 0.0;
+    let mut failed = vec![];
+    let mut pred = Trajectory::default();
+    for trial in &target.trials {
+        if let Err(e) = problem.simulate(&mut sim, x, &trial.q0, &trial.u0, &mut pred) {
+            failed.push(format!("{}: {e}", trial.label));
+            continue;
+        }
+        let s = simulated_variables(model, &pred);
+        for j in 0..MEASURED.len() {
+            for i in 0..SAMPLES {
+                sq[j][i] += (trial.values[j][i] - s[j][i]).powi(2);
+            }
+        }
+        n += 1.0;
+    }
+    if n == 0.0 {
+        return Err("no prediction from a trial's own initial state could be simulated".into());
+    }
+    let pred_error: Vec<Vec<f64>> = sq
+        .iter()
+        .map(|v| v.iter().map(|e| (e / n).sqrt()).collect())
+        .collect();
+    let rows = (0..MEASURED.len())
+        .map(|j| {
+            target.variables.contains(&j).then(|| {
+                let over = |m: usize| {
+                    pred_error[j][..m]
+                        .iter()
+                        .map(|e| e / target.sd[j])
+                        .sum::<f64>()
+                        / m as f64
+                };
+                Row {
+                    fit: rms_over_sd(target, &fitted, j, SAMPLES),
+                    pred_200: over(SAMPLES),
+                    pred_100: over(SAMPLES / 2),
+                }
+            })
+        })
+        .collect();
+    Ok(Validation {
+        rows,
+        fitted,
+        pred_error,
+        traj,
+        cost,
+        failed_predictions: failed,
+    })
+}
+
+/// The paper's Table 3, for comparison in the report (fit, pred 200 ms, pred 100 ms).
+const PAPER: [(f64, f64, f64); 12] = [
+    (0.97, 1.24, 1.13),
+    (0.89, 1.85, 2.42),
+    (1.29, 3.17, 1.61),
+    (0.55, 0.98, 0.59),
+    (2.13, 9.36, 3.40),
+    (0.86, 4.55, 3.79),
+    (1.01, 1.31, 1.06),
+    (0.67, 2.05, 1.58),
+    (0.79, 2.72, 1.63),
+    (0.36, 0.61, 0.59),
+    (0.69, 1.34, 0.95),
+    (1.01, 4.15, 3.29),
+];
+
+fn display(j: usize, v: f64) -> f64 {
+    if j < 3 {
+        v
+    } else {
+        v.to_degrees()
+    }
+}
+
+fn unit(j: usize) -> &'static str {
+    if j < 3 {
+        "N"
+    } else {
+        "deg"
+    }
+}
+
+/// Markdown summary that reads like the paper's Results.
+pub fn report(
+    model: &Model,
+    target: &Target,
+    v: &Validation,
+    synthetic: bool,
+    source: &str,
+) -> String {
+    let mut r = String::new();
+    let label = if synthetic {
+        "SYNTHETIC data (made by stance synth, not measured)"
+    } else {
+        "measured data"
+    };
+    let _ = writeln!(
+        r,
+        "# Validation of the fitted simulation\n\nData: {source}: {label}, {} trials. Model: {}.\n",
+        target.trials.len(),
+        model.name
+    );
+    let limit = target.validity_limit();
+    let _ = writeln!(
+        r,
+        "The cost of the fitted simulation is J = {:.0} over {} variables x {SAMPLES} samples; the validity limit is J < {limit:.0} (two between-trial SD on average), so the fit is {}. (The paper: J = 2674 < 9600.)\n",
+        v.cost,
+        target.variables.len(),
+        if v.cost < limit { "valid" } else { "NOT valid" }
+    );
+    for (j, why) in &target.excluded {
+        let _ = writeln!(r, "- {} is left out: {why}", MEASURED[*j]);
+    }
+    let _ = writeln!(r, "\n## Table 3: RMS difference / between-trial SD\n\n| variable | SD | fit | pred 200 ms | pred 100 ms | paper fit | paper 200 | paper 100 |\n|---|---|---|---|---|---|---|---|");
+    for (j, row) in v.rows.iter().enumerate() {
+        let p = PAPER[j];
+        match row {
+            Some(x) => {
+                let _ = writeln!(
+                    r,
+                    "| {} | {:.2} {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+                    MEASURED[j],
+                    display(j, target.sd[j]),
+                    unit(j),
+                    x.fit,
+                    x.pred_200,
+                    x.pred_100,
+                    p.0,
+                    p.1,
+                    p.2
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    r,
+                    "| {} | - | left out | | | {:.2} | {:.2} | {:.2} |",
+                    MEASURED[j], p.0, p.1, p.2
+                );
+            }
+        }
+    }
+    let within = v.rows.iter().flatten().filter(|x| x.fit < 2.0).count();
+    let _ = writeln!(
+        r,
+        "\n{within} of {} variables are fitted within two SD (RMS fit/SD < 2).",
+        v.rows.iter().flatten().count()
+    );
+    if !v.failed_predictions.is_empty() {
+        let _ = writeln!(
+            r,
+            "\nPredictions that failed to simulate: {}",
+            v.failed_predictions.join("; ")
+        );
+    }
+    let _ = writeln!(r, "\n## Knee loads of the fitted simulation (Fig. 7)\n\nExternal load on tibia, talus and foot at the knee centre, tibia frame.\n\n| load | peak | time |\n|---|---|---|");
+    for (k, pos, neg, u) in [
+        (1, "anterior drawer force", "posterior force", "N"),
+        (4, "varus moment", "valgus moment", "N m"),
+        (
+            5,
+            "internal rotation moment",
+            "external rotation moment",
+            "N m",
+        ),
+    ] {
+        let (max, min) = knee_peaks(&v.traj, k);
+        let _ = writeln!(
+            r,
+            "| {pos} | {:.1} {u} | {:.0} ms |",
+            max.value, max.time_ms
+        );
+        let _ = writeln!(
+            r,
+            "| {neg} | {:.1} {u} | {:.0} ms |",
+            -min.value, min.time_ms
+        );
+    }
+    let _ = writeln!(r, "\n(The paper: anterior 34.6 N at heel strike, posterior 118.6 N at 61 ms; varus 8.51 N m at 59 ms, valgus 19.15 N m at 10 ms; internal 19.24 N m at 75 ms, external 0.74 N m at 184 ms.)\n\nFigures: fig4_fit.png (measured mean +/- SD against the simulation), fig6_prediction.png (RMS prediction error against the between-trial SD), knee_loads.png.");
+    r
+}
+
+fn grid_plot(
+    path: &Path,
+    title: &str,
+    draw_one: impl Fn(usize) -> Vec<(String, RGBColor, Vec<f64>)>,
+) -> Result<(), String> {
+    register_font()?;
+    let t_ms: Vec<f64> = (1..=SAMPLES).map(|s| s as f64).collect();
+    let tmp = temp_path(path);
+    figure(&tmp, (1800, 1500), title, |area| {
+        for (j, cell) in area.split_evenly((4, 3)).iter().enumerate() {
+            let y = format!("{} ({})", MEASURED[j], unit(j));
+            panel(cell, MEASURED[j], &y, &t_ms, &draw_one(j), None)?;
+        }
+        Ok(())
+    })?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn plots(out: &Path, target: &Target, v: &Validation, synthetic: bool) -> Result<(), String> {
+    let tag = if synthetic { " (SYNTHETIC data)" } else { "" };
+    let light = RGBColor(150, 180, 220);
+    grid_plot(
+        &out.join("fig4_fit.png"),
+        &format!("Measured mean +/- SD and fitted simulation{tag}"),
+        |j| {
+            let m = &target.mean[j];
+            let sd = &target.sd_per_sample[j];
+            vec![
+                (
+                    "mean".into(),
+                    COLORS[0],
+                    m.iter().map(|x| display(j, *x)).collect(),
+                ),
+                (
+                    "mean + SD".into(),
+                    light,
+                    m.iter().zip(sd).map(|(x, s)| display(j, x + s)).collect(),
+                ),
+                (
+                    "mean - SD".into(),
+                    light,
+                    m.iter().zip(sd).map(|(x, s)| display(j, x - s)).collect(),
+                ),
+                (
+                    "simulation".into(),
+                    COLORS[1],
+                    v.fitted[j].iter().map(|x| display(j, *x)).collect(),
+                ),
+            ]
+        },
+    )?;
+    grid_plot(
+        &out.join("fig6_prediction.png"),
+        &format!("RMS prediction error and between-trial SD{tag}"),
+        |j| {
+            vec![
+                (
+                    "RMS prediction error".into(),
+                    COLORS[1],
+                    v.pred_error[j].iter().map(|x| display(j, *x)).collect(),
+                ),
+                (
+                    "between-trial SD".into(),
+                    COLORS[0],
+                    target.sd_per_sample[j]
+                        .iter()
+                        .map(|x| display(j, *x))
+                        .collect(),
+                ),
+            ]
+        },
+    )?;
+    let t_ms: Vec<f64> = v.traj.time.iter().map(|t| t * 1e3).collect();
+    let col = |k: usize| {
+        (0..v.traj.len())
+            .map(|s| v.traj.knee[6 * s + k])
+            .collect::<Vec<f64>>()
+    };
+    let path = out.join("knee_loads.png");
+    let tmp = temp_path(&path);
+    figure(
+        &tmp,
+        (1500, 500),
+        &format!("Knee loads of the fitted simulation{tag}"),
+        |area| {
+            let cells = area.split_evenly((1, 3));
+            panel(
+                &cells[0],
+                "anterior drawer force",
+                "force (N), + anterior",
+                &t_ms,
+                &[("drawer".into(), COLORS[0], col(1))],
+                None,
+            )?;
+            panel(
+                &cells[1],
+                "varus/valgus moment",
+                "moment (N m), + varus",
+                &t_ms,
+                &[("varus".into(), COLORS[1], col(4))],
+                None,
+            )?;
+            panel(
+                &cells[2],
+                "internal/external rotation moment",
+                "moment (N m), + internal",
+                &t_ms,
+                &[("internal".into(), COLORS[2], col(5))],
+                None,
+            )
+        },
+    )?;
+    std::fs::rename(&tmp, &path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn table_csv(v: &Validation) -> String {
+    let mut s =
+        "variable,rms_fit_over_sd,rms_pred_over_sd_200ms,rms_pred_over_sd_100ms\n".to_string();
+    for (j, row) in v.rows.iter().enumerate() {
+        match row {
+            Some(x) => {
+                let _ = writeln!(
+                    s,
+                    "{},{:.4},{:.4},{:.4}",
+                    MEASURED[j], x.fit, x.pred_200, x.pred_100
+                );
+            }
+            None => {
+                let _ = writeln!(s, "{},,,", MEASURED[j]);
+            }
+        }
+    }
+    s
+}
+
+/// Reads the fit's parameters from its `fit.json`.
+pub fn fitted_parameters(fit: &Path) -> Result<Vec<f64>, String> {
+    let text =
+        std::fs::read_to_string(fit).map_err(|e| format!("{}: cannot read: {e}", fit.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", fit.display()))?;
+    let p = v["parameters"].as_array().ok_or_else(|| {
+        format!(
+            "{}: no 'parameters' array (is it a stance fit result?)",
+            fit.display()
+        )
+    })?;
+    p.iter()
+        .map(|x| {
+            x.as_f64()
+                .ok_or_else(|| format!("{}: a parameter is not a number", fit.display()))
+        })
+        .collect()
+}
+
+/// Validates the fit in `fit_json` against `dataset`, writing the report into `out`.
+pub fn run(
+    model_path: &Path,
+    dataset: &Path,
+    fit_json: &Path,
+    out: &Path,
+) -> Result<PathBuf, String> {
+    let model = load(model_path)?;
+    let x = fitted_parameters(fit_json)?;
+    struct Go<'a>(&'a Model, &'a Path, &'a [f64], &'a Path);
+    impl stance_generated::Visitor for Go<'_> {
+        type Output = Result<PathBuf, String>;
+        fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
+            validate_with(self.0, d, self.1, self.2, self.3)
+        }
+    }
+    match stance_generated::visit_param(&model, Go(&model, dataset, &x, out)) {
+        Some(r) => r?,
+        None => validate_with(
+            &model,
+            &stance_runtime::GenericDynamics::new(model.clone()),
+            dataset,
+            &x,
+            out,
+        ),
+    }
+}
+
+fn validate_with<D: Dynamics>(
+    model: &Model,
+    dynamics: &D,
+    dataset: &Path,
+    x: &[f64],
+    out: &Path,
+) -> Result<PathBuf, String> {
+    let (ds, _, trials) = read_dataset(model, dataset)?;
+    let target = Target::new(trials)?;
+    let problem = Problem::new(model, dynamics, &target, RunConfig::new(model, 0.0));
+    if x.len() != problem.layout.len() {
+        return Err(format!(
+            "the fit has {} parameters, the model needs {}",
+            x.len(),
+            problem.layout.len()
+        ));
+    }
+    let v = validate(&problem, x)?;
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+    plots(out, &target, &v, ds.synthetic)?;
+    write_atomic(&out.join("table3.csv"), &table_csv(&v))?;
+    let report_path = out.join("report.md");
+    write_atomic(
+        &report_path,
+        &report(
+            model,
+            &target,
+            &v,
+            ds.synthetic,
+            &dataset.display().to_string(),
+        ),
+    )?;
+    println!(
+        "validation: J = {:.0} (limit {:.0}); report in {}",
+        v.cost,
+        target.validity_limit(),
+        report_path.display()
+    );
+    Ok(report_path)
+}
