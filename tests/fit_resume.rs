@@ -1,0 +1,75 @@
+//! A fit killed part-way and resumed from its checkpoint ends exactly where an
+//! uninterrupted fit ends (the command line end to end).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn fit(out: &Path, resume: bool) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_stance"));
+    c.args([
+        "fit",
+        "--max-evaluations",
+        "160",
+        "--checkpoint-every",
+        "40",
+        "--seed",
+        "7",
+        "--quiet",
+        "--out",
+    ])
+    .arg(out);
+    if resume {
+        c.arg("--resume");
+    }
+    c.stdout(Stdio::null()).stderr(Stdio::piped());
+    c
+}
+
+fn best(out: &Path) -> (String, String) {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    (v["cost_J"].to_string(), v["parameters"].to_string())
+}
+
+fn checkpoint_evaluations(out: &Path) -> u64 {
+    let Ok(text) = std::fs::read_to_string(out.join("checkpoint.json")) else {
+        return 0;
+    };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return 0;
+    };
+    // The state records its evaluation count under some key; find the first that says so.
+    fn find(v: &serde_json::Value) -> Option<u64> {
+        match v {
+            serde_json::Value::Object(m) => m
+                .get("evaluations")
+                .and_then(|e| e.as_u64())
+                .or_else(|| m.values().find_map(find)),
+            _ => None,
+        }
+    }
+    find(&v).unwrap_or(0)
+}
+
+#[test]
+fn fit_killed_and_resumed_ends_where_an_uninterrupted_fit_ends() {
+    let base = std::env::temp_dir().join(format!("stance-resume-{}", std::process::id()));
+    let (whole, parts): (PathBuf, PathBuf) = (base.join("whole"), base.join("parts"));
+    let o = fit(&whole, false).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut child = fit(&parts, false).spawn().unwrap();
+    let start = Instant::now();
+    while checkpoint_evaluations(&parts) < 40 && start.elapsed() < Duration::from_secs(300) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    let _ = child.wait();
+    assert!(
+        checkpoint_evaluations(&parts) >= 40,
+        "no checkpoint written"
+    );
+    let o = fit(&parts, true).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(best(&whole), best(&parts));
+}
