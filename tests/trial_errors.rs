@@ -1,0 +1,116 @@
+//! Bad measured data gives a clear error naming the file and what is wrong.
+
+use stance::trials::{read_trials, Mapping, Table};
+use stance_model::Model;
+use std::path::Path;
+
+fn model() -> Model {
+    Model::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/model/mclean2003.yaml"
+    ))
+    .unwrap()
+}
+
+fn mapping() -> Mapping {
+    Mapping::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mappings/opensim_right.yaml"))
+        .unwrap()
+}
+
+const KIN_COLS: [&str; 12] = [
+    "pelvis_tilt",
+    "pelvis_list",
+    "pelvis_rotation",
+    "pelvis_tx",
+    "pelvis_ty",
+    "pelvis_tz",
+    "hip_flexion_r",
+    "hip_adduction_r",
+    "hip_rotation_r",
+    "knee_angle_r",
+    "ankle_angle_r",
+    "subtalar_angle_r",
+];
+
+/// Kinematics over 0..0.4 s at 100 Hz and a GRF with one stance from `on` to `off` s.
+fn tables(cols: &[&str], on: f64, off: f64) -> (Table, Table) {
+    let mut kin = format!("k\ninDegrees=no\nendheader\ntime\t{}\n", cols.join("\t"));
+    for i in 0..=40 {
+        let t = i as f64 * 0.01;
+        kin.push_str(&format!("{t}"));
+        for (k, _) in cols.iter().enumerate() {
+            kin.push_str(&format!("\t{}", 0.01 * k as f64 * t));
+        }
+        kin.push('\n');
+    }
+    let mut grf =
+        "g\nendheader\ntime\tR_ground_force_vx\tR_ground_force_vy\tR_ground_force_vz\n".to_string();
+    for i in 0..=400 {
+        let t = i as f64 * 0.001;
+        let fz = if t >= on && t < off { 700.0 } else { 0.0 };
+        grf.push_str(&format!("{t}\t0\t{fz}\t0\n"));
+    }
+    (
+        Table::parse(&kin, "ik.mot").unwrap(),
+        Table::parse(&grf, "grf.mot").unwrap(),
+    )
+}
+
+#[test]
+fn a_good_synthetic_pair_imports() {
+    let (k, g) = tables(&KIN_COLS, 0.05, 0.30);
+    let t = read_trials(&model(), &k, &g, &mapping()).unwrap();
+    assert_eq!(t.len(), 1);
+    assert!((t[0].heel_strike - 0.05).abs() < 1e-9);
+}
+
+#[test]
+fn missing_column_names_the_file_and_column() {
+    let (k, g) = tables(&KIN_COLS[..11], 0.05, 0.30);
+    let e = read_trials(&model(), &k, &g, &mapping()).unwrap_err();
+    assert!(
+        e.contains("ik.mot") && e.contains("subtalar_angle_r"),
+        "{e}"
+    );
+}
+
+#[test]
+fn unknown_coordinate_in_the_mapping_is_named() {
+    let (k, g) = tables(&KIN_COLS, 0.05, 0.30);
+    let mut m = mapping();
+    let c = m.coordinates.remove("knee_extension").unwrap();
+    m.coordinates.insert("knee_flexion".into(), c);
+    let e = read_trials(&model(), &k, &g, &m).unwrap_err();
+    assert!(e.contains("'knee_flexion' is not a coordinate"), "{e}");
+}
+
+#[test]
+fn stance_shorter_than_200_ms_is_an_error() {
+    let (k, g) = tables(&KIN_COLS, 0.05, 0.20);
+    let e = read_trials(&model(), &k, &g, &mapping()).unwrap_err();
+    assert!(
+        e.contains("lasts 150 ms") && e.contains("needs 200 ms"),
+        "{e}"
+    );
+}
+
+#[test]
+fn no_heel_strike_is_an_error() {
+    let (k, g) = tables(&KIN_COLS, 1.0, 2.0);
+    let e = read_trials(&model(), &k, &g, &mapping()).unwrap_err();
+    assert!(e.contains("no heel strike"), "{e}");
+}
+
+#[test]
+fn non_increasing_time_and_nan_are_errors_with_lines() {
+    let e = Table::parse("x\nendheader\ntime\ta\n0\t1\n0.1\t2\n0.1\t3\n", "ik.mot").unwrap_err();
+    assert!(
+        e.starts_with("ik.mot:6:") && e.contains("does not increase"),
+        "{e}"
+    );
+    let e = Table::parse("x\nendheader\ntime\ta\n0\t1\n0.1\tnan\n", "ik.mot").unwrap_err();
+    assert!(
+        e.starts_with("ik.mot:5:") && e.contains("column 'a'"),
+        "{e}"
+    );
+}
