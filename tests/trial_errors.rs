@@ -114,3 +114,24 @@ fn non_increasing_time_and_nan_are_errors_with_lines() {
         "{e}"
     );
 }
+
+#[test]
+fn a_bounce_shorter_than_20_ms_stays_in_its_stance() {
+    let time: Vec<f64> = (0..=400).map(|i| i as f64 * 0.001).collect();
+    let fz: Vec<f64> = time
+        .iter()
+        .map(|&t| {
+            if (0.05..0.06).contains(&t) || (0.065..0.3).contains(&t) {
+                700.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let phases = stance::trials::target::stance_phases(&time, &fz);
+    assert_eq!(phases.len(), 1, "{phases:?}");
+    assert!(
+        (time[phases[0].0] - 0.05).abs() < 1e-9 && (time[phases[0].1] - 0.3).abs() < 1e-9,
+        "{phases:?}"
+    );
+}

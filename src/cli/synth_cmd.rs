@@ -41,8 +41,11 @@ pub const VARIABILITY: Variability = Variability {
     noise_force_n: 5.0,
 };
 
-/// Samples per second of the written files.
+/// Samples per second of the written force files.
 const RATE_HZ: f64 = 1000.0;
+/// Samples per second of the written kinematics, as motion capture gives them (and as the
+/// real data's IK): finite-difference speeds over 10 ms keep marker noise from swamping them.
+const IK_RATE_HZ: f64 = 100.0;
 /// Flight written before contact, s.
 const LEAD_S: f64 = 0.020;
 /// Time of contact in the files, s.
@@ -171,13 +174,15 @@ fn trial_files(
         .collect();
     let lead = (LEAD_S * RATE_HZ).round() as usize;
     let rows = lead + traj.len();
-    let header = |kind: &str, ncol: usize, degrees: bool| {
+    let ik_every = (RATE_HZ / IK_RATE_HZ).round() as usize;
+    let ik_rows = (0..rows).filter(|r| r % ik_every == 0).count();
+    let header = |kind: &str, ncol: usize, degrees: bool, rows: usize| {
         format!(
             "{name} {kind} SYNTHETIC (made by stance synth, seed {seed}; not measured)\nversion=1\nnRows={rows}\nnColumns={ncol}\ninDegrees={}\nSYNTHETIC data: simulated by the stance reference model with added noise.\nendheader\n",
             if degrees { "yes" } else { "no" }
         )
     };
-    let mut ik = header("inverse kinematics", kin_cols.len() + 1, true);
+    let mut ik = header("inverse kinematics", kin_cols.len() + 1, true, ik_rows);
     ik.push_str("time");
     for (_, col, _, _) in &kin_cols {
         ik.push('\t');
@@ -189,7 +194,7 @@ fn trial_files(
         .enumerate()
         .map(|(k, a)| (mapping.grf[*a].column.as_str(), mapping.grf[*a].sign, k))
         .collect();
-    let mut grf = header("ground reaction force", 1 + grf_axes.len(), false);
+    let mut grf = header("ground reaction force", 1 + grf_axes.len(), false, rows);
     grf.push_str("time");
     for (col, _, _) in &grf_axes {
         grf.push('\t');
@@ -198,10 +203,13 @@ fn trial_files(
     grf.push('\n');
     for r in 0..rows {
         let t_sim = (r as f64 - lead as f64) / RATE_HZ;
-        let _ = write!(ik, "{:.4}", CONTACT_T + t_sim);
         let _ = write!(grf, "{:.4}", CONTACT_T + t_sim);
         let sample = r.checked_sub(lead);
-        for &(i, _, sign, angle) in &kin_cols {
+        let ik_row = r % ik_every == 0;
+        if ik_row {
+            let _ = write!(ik, "{:.4}", CONTACT_T + t_sim);
+        }
+        for &(i, _, sign, angle) in kin_cols.iter().filter(|_| ik_row) {
             let q = match sample {
                 Some(s) => traj.q[nq * s + i],
                 None => q_start[i] + u0[i] * t_sim,
@@ -222,7 +230,9 @@ fn trial_files(
             };
             let _ = write!(grf, "\t{:.4}", sign * f);
         }
-        ik.push('\n');
+        if ik_row {
+            ik.push('\n');
+        }
         grf.push('\n');
     }
     (ik, grf)
@@ -237,7 +247,8 @@ fn readme(trials: usize, seed: u64) -> String {
          (data/sidestep/heelstrike.yaml) with trial-to-trial Gaussian perturbations (SD {} deg on\n\
          every skeletal angle, {} deg/s on angular speeds, {} m/s on pelvis speeds), under the\n\
          bundled controls (data/sidestep/controls.yaml: the truth the fit should recover), then\n\
-         measurement noise (SD {} deg, {} m, {} N) added. Files are OpenSim `.mot` at 1000 Hz in\n\
+         measurement noise (SD {} deg, {} m, {} N) added. Files are OpenSim `.mot` (kinematics at\n\
+         100 Hz, forces at 1000 Hz, like the real running data) in\n\
          OpenSim's frame (X forward, Y up, Z right), mapped by data/mappings/opensim_right.yaml;\n\
          each starts 20 ms before contact. `truth.yaml` holds the seed, the variability, each\n\
          trial's true initial state and the true controls. Every report made from these files\n\

@@ -95,18 +95,35 @@ pub struct Trial {
     pub u0: Vec<f64>,
 }
 
-/// Stance phases of a vertical-force series: (onset index, end index); onset is the
-/// first sample above the threshold after one at or below it, end the first later sample
-/// below it (or the last sample).
-pub fn stance_phases(fz: &[f64]) -> Vec<(usize, usize)> {
+/// Gaps in the vertical force shorter than this belong to the stance around them (a heel
+/// that bounces, or noise around the threshold), s.
+pub const STANCE_GAP_S: f64 = 0.020;
+
+/// Stance phases of a vertical-force series: (onset index, end index). Onset is the first
+/// sample above the threshold after one at or below it; the end is the first later sample
+/// below it that is not followed by force again within [`STANCE_GAP_S`] (or the last sample).
+pub fn stance_phases(time: &[f64], fz: &[f64]) -> Vec<(usize, usize)> {
     let mut out = vec![];
     let mut k = 1;
     while k < fz.len() {
         if fz[k] > HEEL_STRIKE_N && fz[k - 1] <= HEEL_STRIKE_N {
-            // A stance still running at the end of the file ends there.
-            let e = (k..fz.len())
-                .find(|&j| fz[j] < HEEL_STRIKE_N)
-                .unwrap_or(fz.len() - 1);
+            let mut e = k;
+            loop {
+                let Some(below) = (e..fz.len()).find(|&j| fz[j] < HEEL_STRIKE_N) else {
+                    e = fz.len() - 1;
+                    break;
+                };
+                match (below..fz.len())
+                    .take_while(|&j| time[j] - time[below] < STANCE_GAP_S)
+                    .find(|&j| fz[j] > HEEL_STRIKE_N)
+                {
+                    Some(again) => e = again,
+                    None => {
+                        e = below;
+                        break;
+                    }
+                }
+            }
             out.push((k, e));
             k = e;
             continue;
@@ -142,7 +159,7 @@ pub fn read_trials(
     let axis = |a: &str| mapping.grf.get(a).expect("checked on read");
     let (_, fz_raw) = mapped(grf, axis("z"), "grf z")?;
     let fz: Vec<f64> = fz_raw.iter().map(|v| v * axis("z").sign).collect();
-    let phases = stance_phases(&fz);
+    let phases = stance_phases(grf.time(), &fz);
     if phases.is_empty() {
         return Err(format!(
             "{}: no heel strike (vertical GRF never rises above {HEEL_STRIKE_N} N from below it)",
