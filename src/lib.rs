@@ -3,4 +3,5 @@
 
 pub mod cli;
 pub mod fit;
+pub mod montecarlo;
 pub mod trials;

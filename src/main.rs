@@ -137,6 +137,58 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Monte Carlo of knee loads (the paper's Fig. 8): simulate the fitted controls from
+    /// perturbed heel-strike states; peak anterior drawer force, valgus and internal rotation
+    /// moments per sample, streamed to OUT/samples.csv (resumable), with a report.
+    Montecarlo {
+        /// Samples of the whole run (all shards).
+        #[arg(long, default_value_t = 100_000)]
+        n: u64,
+        /// The fit's result file (default results/fit/fit.json).
+        #[arg(long)]
+        fit: Option<PathBuf>,
+        /// Data set whose trials give the mean heel-strike state and its between-trial SD
+        /// (default: the bundled SYNTHETIC sidestep).
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Run only shard K of N: the samples i with i % N == K - 1 (join with `stance merge`).
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Results folder (default results/montecarlo).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue the run in OUT after its last complete sample (starts afresh if none).
+        #[arg(long)]
+        resume: bool,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Factor on every between-trial SD of the perturbations.
+        #[arg(long, default_value_t = 1.0)]
+        sd_scale: f64,
+        /// Print a Slurm job-array script running the run as N shards plus a merge, and exit.
+        #[arg(long, value_name = "N")]
+        slurm_script: Option<u64>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Test hook: give this sample absurd initial speeds so that it fails (repeatable).
+        #[arg(long, hide = true)]
+        fail_sample: Vec<u64>,
+        /// Samples per chunk written at once (default: 256, at least 16 per thread); changes nothing in the results.
+        #[arg(long, hide = true)]
+        chunk: Option<u64>,
+    },
+    /// Join the shard folders of one `stance montecarlo` run into OUT (the file a single run gives) and report.
+    Merge {
+        out: PathBuf,
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+    },
     Bench {
         /// Seconds to spend per measurement.
         #[arg(long, default_value_t = 0.5)]
@@ -249,6 +301,55 @@ fn main() -> ExitCode {
                     )
                 })
                 .map(|report| println!("report: {}", report.display()))
+        }
+        Command::Montecarlo {
+            n,
+            fit,
+            dataset,
+            model,
+            seed,
+            shard,
+            out,
+            resume,
+            threads,
+            sd_scale,
+            slurm_script,
+            quiet,
+            fail_sample,
+            chunk,
+        } => {
+            use stance::cli::montecarlo_cmd::{self as mc, MonteCarloOptions};
+            let defaults = MonteCarloOptions::default();
+            let shard = shard
+                .as_deref()
+                .map(stance::montecarlo::Shard::parse)
+                .transpose()
+                .map(|s| s.unwrap_or(defaults.shard));
+            shard.and_then(|shard| {
+                let opts = MonteCarloOptions {
+                    n,
+                    fit: fit.unwrap_or(defaults.fit),
+                    dataset: dataset.unwrap_or(defaults.dataset),
+                    model: model.unwrap_or(defaults.model),
+                    seed,
+                    shard,
+                    out: out.unwrap_or(defaults.out),
+                    resume,
+                    threads,
+                    sd_scale,
+                    fail_samples: fail_sample,
+                    quiet,
+                    chunk,
+                };
+                match slurm_script {
+                    Some(shards) => mc::slurm_script(&opts, shards, threads.unwrap_or(8))
+                        .map(|script| print!("{script}")),
+                    None => mc::run(&opts).map(|_| ()),
+                }
+            })
+        }
+        Command::Merge { out, shards } => {
+            stance::cli::montecarlo_cmd::merge(&out, &shards).map(|_| ())
         }
         Command::Bench { seconds } => bench::run(seconds),
     };

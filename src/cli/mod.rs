@@ -4,6 +4,7 @@ pub mod bench;
 pub mod check;
 pub mod dynamics_cmd;
 pub mod fit_cmd;
+pub mod montecarlo_cmd;
 pub mod output;
 pub mod scale_cmd;
 pub mod simfiles;
