@@ -24,8 +24,11 @@ fn sample(model: &Model) -> HeelStrike {
     heel_strike(model).expect("the reference model has the sample's coordinates")
 }
 
+/// Dormand-Prince at the given tolerances: these checks re-integrate with `Integrator`
+/// and were tuned for it.
 fn with_tolerances(cfg: &RunConfig, rel: f64, abs: f64) -> RunConfig {
     RunConfig {
+        method: stance_runtime::simulate::Method::DormandPrince,
         tolerances: Tolerances {
             max_steps: 2_000_000,
             ..Tolerances::new(rel, abs)
@@ -481,12 +484,10 @@ fn nan_stimulation_during_the_run_is_a_typed_error() {
     }
 }
 
-/// A heel strike with an absurd vertical speed (-1000 m/s) should be refused with a
-/// typed error. At the time of writing the run "succeeds": the pelvis goes 3.8 m
-/// below the floor, the vertical GRF peaks at 6.9 MN and the model ends 24 m up,
-/// with no error (see the simulation-checks report).
+/// A heel strike with an absurd vertical speed (-1000 m/s) is refused with a typed
+/// error. (Once the run "succeeded": the pelvis went 3.8 m below the floor and the
+/// vertical GRF peaked at 6.9 MN.)
 #[test]
-#[ignore = "simulate.rs does not yet reject physically absurd runs"]
 fn absurd_heel_strike_speed_is_a_typed_error() {
     let model = reference();
     let hs = sample(&model);

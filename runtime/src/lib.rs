@@ -6,7 +6,9 @@ pub mod dynamics;
 pub mod generic;
 pub mod integrate;
 pub mod muscle;
+pub mod rosenbrock;
 pub mod simulate;
+pub mod stiff;
 
 pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
 pub use generic::GenericDynamics;

@@ -84,7 +84,9 @@ pub struct Tableau {
     pub bhat: [f64; STAGES],
 }
 
-/// ROS34PW2 of Rang & Angermann (2005), table 4 (also PETSc's TSROSWRA34PW2).
+/// ROS34PW2 of Rang & Angermann (2005) (also PETSc's TSROSWRA34PW2), with the digits
+/// as published.
+#[allow(clippy::excessive_precision)]
 pub const ROS34PW2: Tableau = Tableau {
     gamma: 0.435866521508459,
     alpha: [
@@ -148,6 +150,7 @@ impl Tableau {
     }
 
     /// The coefficients of the transformed form.
+    #[allow(clippy::needless_range_loop)]
     pub fn transformed(&self) -> Transformed {
         let g = self.gamma_matrix();
         // Inverse of the lower-triangular Gamma by forward substitution, column by column.
@@ -188,7 +191,10 @@ impl Tableau {
     }
 }
 
-// Step-size controller. The error estimate is O(h^3) (embedded order 2).
+// Step-size controller. The error estimate is O(h^3) (embedded order 2). On the bundled
+// sidestep, safety factors 0.8-0.95 and BETA 0-0.13 only moved along one accuracy/cost
+// curve (e.g. safety 0.8 at rel 1e-3: 2,139 rhs calls for a worst peak deviation of
+// 8.9e-4; these defaults at rel 5e-4: 2,209 calls for 6.9e-4).
 const SAFETY: f64 = 0.9;
 /// Largest shrink (1/5) and growth (6x) of the step per attempt (RODAS's defaults).
 const FAC_MIN: f64 = 0.2;
@@ -531,4 +537,596 @@ fn initial_step<F: FnMut(f64, &[f64], &mut [f64])>(
         (0.01 / big).powf(1.0 / 3.0)
     };
     (100.0 * h0).min(h1).min(span)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::Integrator;
+
+    type M4 = [[f64; STAGES]; STAGES];
+
+    fn mat_vec(a: &M4, v: &[f64; STAGES]) -> [f64; STAGES] {
+        std::array::from_fn(|i| (0..STAGES).map(|j| a[i][j] * v[j]).sum())
+    }
+
+    fn dot(a: &[f64; STAGES], b: &[f64; STAGES]) -> f64 {
+        a.iter().zip(b).map(|(x, y)| x * y).sum()
+    }
+
+    /// Residuals of the order conditions for weights `w`: (Rosenbrock conditions with
+    /// the exact Jacobian, additional W-method conditions for an arbitrary J), up to
+    /// `order`. beta = alpha + Gamma (Gamma with the diagonal); `1` the vector of ones.
+    fn residuals(t: &Tableau, w: &[f64; STAGES], order: usize) -> (Vec<f64>, Vec<f64>) {
+        let one = [1.0; STAGES];
+        let g = t.gamma_matrix();
+        let alpha_sum = mat_vec(&t.alpha, &one);
+        let g_sum = mat_vec(&g, &one);
+        let beta: M4 = std::array::from_fn(|i| std::array::from_fn(|j| t.alpha[i][j] + g[i][j]));
+        let beta_sum = mat_vec(&beta, &one);
+        let gamma = t.gamma;
+        let mut ros = vec![w.iter().sum::<f64>() - 1.0];
+        let mut wm = vec![];
+        if order >= 2 {
+            // y1 = y + h f + h^2 (sum w alpha) f'f + h^2 (sum w Gamma 1) J f + ...
+            ros.push(dot(w, &beta_sum) - 0.5);
+            wm.push(dot(w, &alpha_sum) - 0.5);
+            wm.push(dot(w, &g_sum));
+        }
+        if order >= 3 {
+            let sq: [f64; STAGES] = std::array::from_fn(|i| alpha_sum[i] * alpha_sum[i]);
+            ros.push(dot(w, &sq) - 1.0 / 3.0);
+            ros.push(dot(w, &mat_vec(&beta, &beta_sum)) - 1.0 / 6.0);
+            // Hairer & Wanner's form with beta' (no diagonal): 1/6 - gamma + gamma^2.
+            let beta_off: M4 = std::array::from_fn(|i| {
+                std::array::from_fn(|j| if j < i { beta[i][j] } else { 0.0 })
+            });
+            let bo = mat_vec(&beta_off, &one);
+            ros.push(dot(w, &mat_vec(&beta_off, &bo)) - (1.0 / 6.0 - gamma + gamma * gamma));
+            // Trees f'f'f, f'Jf, Jf'f, JJf with f' and J distinguished.
+            wm.push(dot(w, &mat_vec(&t.alpha, &alpha_sum)) - 1.0 / 6.0);
+            wm.push(dot(w, &mat_vec(&t.alpha, &g_sum)));
+            wm.push(dot(w, &mat_vec(&g, &alpha_sum)));
+            wm.push(dot(w, &mat_vec(&g, &g_sum)));
+            wm.push(dot(w, &sq) - 1.0 / 3.0);
+        }
+        (ros, wm)
+    }
+
+    #[test]
+    fn ros34pw2_order_conditions() {
+        let t = ROS34PW2;
+        let (ros, w) = residuals(&t, &t.b, 3);
+        for (k, r) in ros.iter().chain(&w).enumerate() {
+            assert!(r.abs() < 1e-14, "order-3 condition {k}: residual {r:e}");
+        }
+        let (ros, w) = residuals(&t, &t.bhat, 2);
+        for (k, r) in ros.iter().chain(&w).enumerate() {
+            assert!(
+                r.abs() < 1e-14,
+                "embedded order-2 condition {k}: residual {r:e}"
+            );
+        }
+        // The embedded solution is not of order 3 (else the estimate would be useless).
+        let (ros, _) = residuals(&t, &t.bhat, 3);
+        assert!(ros[2..].iter().any(|r| r.abs() > 1e-3), "{ros:?}");
+        // Stiffly accurate: b is the last row of alpha + Gamma.
+        for i in 0..3 {
+            assert!((t.b[i] - (t.alpha[3][i] + t.gamma_lower[3][i])).abs() < 1e-15);
+        }
+        assert_eq!(t.b[3], t.gamma);
+    }
+
+    /// R(z) = 1 + z b^T (I - z beta)^-1 1 for y' = lambda y with J = lambda.
+    fn stability_function(t: &Tableau, z: (f64, f64)) -> (f64, f64) {
+        use std::ops::{Add, Mul, Sub};
+        #[derive(Clone, Copy)]
+        struct C(f64, f64);
+        impl Add for C {
+            type Output = C;
+            fn add(self, o: C) -> C {
+                C(self.0 + o.0, self.1 + o.1)
+            }
+        }
+        impl Sub for C {
+            type Output = C;
+            fn sub(self, o: C) -> C {
+                C(self.0 - o.0, self.1 - o.1)
+            }
+        }
+        impl Mul for C {
+            type Output = C;
+            fn mul(self, o: C) -> C {
+                C(self.0 * o.0 - self.1 * o.1, self.0 * o.1 + self.1 * o.0)
+            }
+        }
+        let div = |a: C, b: C| {
+            let d = b.0 * b.0 + b.1 * b.1;
+            C((a.0 * b.0 + a.1 * b.1) / d, (a.1 * b.0 - a.0 * b.1) / d)
+        };
+        let z = C(z.0, z.1);
+        let g = t.gamma_matrix();
+        // Stage values k_i (per unit y): (1 - z gamma) k_i = z (1 + sum alpha_ij k_j) + z sum gamma_ij k_j.
+        let mut k = [C(0.0, 0.0); STAGES];
+        for i in 0..STAGES {
+            let mut r = C(1.0, 0.0);
+            for j in 0..i {
+                r = r + C(t.alpha[i][j] + g[i][j], 0.0) * k[j];
+            }
+            k[i] = div(z * r, C(1.0, 0.0) - z * C(t.gamma, 0.0));
+        }
+        let mut y = C(1.0, 0.0);
+        for i in 0..STAGES {
+            y = y + C(t.b[i], 0.0) * k[i];
+        }
+        (y.0, y.1)
+    }
+
+    #[test]
+    fn ros34pw2_is_l_stable() {
+        let t = ROS34PW2;
+        let abs = |(a, b): (f64, f64)| a.hypot(b);
+        // A-stable: |R| <= 1 on the imaginary axis (and so in the left half plane).
+        for k in 0..2000 {
+            let w = 10f64.powf(-3.0 + 9.0 * k as f64 / 2000.0);
+            assert!(
+                abs(stability_function(&t, (0.0, w))) <= 1.0 + 1e-12,
+                "w = {w}"
+            );
+        }
+        // R(-inf) = 0: strongly damped far out.
+        let r = abs(stability_function(&t, (-1e4, 0.0)));
+        assert!(r < 1e-3, "|R(-1e4)| = {r}");
+        let r8 = abs(stability_function(&t, (-1e8, 0.0)));
+        assert!(r8 < 1e-7, "|R(-1e8)| = {r8}");
+    }
+
+    /// A solver with a dense Jacobian given by a function (small test problems).
+    struct Dense<const N: usize, J: FnMut(f64, &[f64]) -> [[f64; N]; N]> {
+        jac: J,
+        lu: [[f64; N]; N],
+    }
+
+    impl<const N: usize, J: FnMut(f64, &[f64]) -> [[f64; N]; N]> Dense<N, J> {
+        fn new(jac: J) -> Self {
+            Dense {
+                jac,
+                lu: [[0.0; N]; N],
+            }
+        }
+    }
+
+    /// Gaussian elimination without pivoting (the W-matrices here are diagonally dominant).
+    fn solve_in_place<const N: usize>(a: &[[f64; N]; N], r: &mut [f64]) {
+        let mut m = *a;
+        for c in 0..N {
+            for i in c + 1..N {
+                let f = m[i][c] / m[c][c];
+                for j in c..N {
+                    m[i][j] -= f * m[c][j];
+                }
+                r[i] -= f * r[c];
+            }
+        }
+        for i in (0..N).rev() {
+            let mut s = r[i];
+            for j in i + 1..N {
+                s -= m[i][j] * r[j];
+            }
+            r[i] = s / m[i][i];
+        }
+    }
+
+    impl<const N: usize, J: FnMut(f64, &[f64]) -> [[f64; N]; N]> WSolver for Dense<N, J> {
+        fn prepare(&mut self, t: f64, y: &[f64], h_gamma: f64) {
+            let j = (self.jac)(t, y);
+            for r in 0..N {
+                for c in 0..N {
+                    self.lu[r][c] = if r == c { 1.0 / h_gamma } else { 0.0 } - j[r][c];
+                }
+            }
+        }
+        fn solve(&mut self, rhs: &mut [f64]) {
+            solve_in_place(&self.lu, rhs);
+        }
+    }
+
+    fn fixed(h: f64) -> Tolerances {
+        Tolerances {
+            h_init: h,
+            h_max: h,
+            ..Tolerances::new(1e300, 1e300)
+        }
+    }
+
+    /// Non-autonomous, nonlinear, non-stiff: y0' = y1, y1' = -sin(y0) - 0.1 y1 + 0.5 cos(2 t)
+    /// (driven damped pendulum) plus y2' = -y2^2 + t.
+    fn pendulum(t: f64, y: &[f64], d: &mut [f64]) {
+        d[0] = y[1];
+        d[1] = -y[0].sin() - 0.1 * y[1] + 0.5 * (2.0 * t).cos();
+        d[2] = -y[2] * y[2] + t;
+    }
+
+    fn pendulum_jacobian(_t: f64, y: &[f64]) -> [[f64; 3]; 3] {
+        [
+            [0.0, 1.0, 0.0],
+            [-y[0].cos(), -0.1, 0.0],
+            [0.0, 0.0, -2.0 * y[2]],
+        ]
+    }
+
+    fn pendulum_reference() -> [f64; 3] {
+        let mut y = [1.0, 0.0, 0.5];
+        Integrator::new(3)
+            .integrate(
+                pendulum,
+                0.0,
+                2.0,
+                &mut y,
+                &Tolerances::new(1e-13, 1e-15),
+                None,
+                |_, _| {},
+            )
+            .unwrap();
+        y
+    }
+
+    fn pendulum_error<W: WSolver>(h: f64, solver: &mut W, exact: &[f64; 3]) -> f64 {
+        let mut y = [1.0, 0.0, 0.5];
+        let stats = Rosenbrock::new(3)
+            .integrate(
+                pendulum,
+                solver,
+                0.0,
+                2.0,
+                &mut y,
+                &fixed(h),
+                None,
+                |_, _| {},
+            )
+            .unwrap();
+        assert_eq!(stats.rejected, 0);
+        assert_eq!(stats.rhs_calls, 1 + 4 * stats.steps);
+        (0..3).map(|i| (y[i] - exact[i]).abs()).fold(0.0, f64::max)
+    }
+
+    fn observed_order<W: WSolver>(solver: &mut W) -> f64 {
+        let exact = pendulum_reference();
+        let e1 = pendulum_error(0.02, solver, &exact);
+        let e2 = pendulum_error(0.01, solver, &exact);
+        let e3 = pendulum_error(0.005, solver, &exact);
+        let o1 = (e1 / e2).log2();
+        let o2 = (e2 / e3).log2();
+        println!("errors {e1:e} {e2:e} {e3:e}: orders {o1:.3} {o2:.3}");
+        o2
+    }
+
+    #[test]
+    fn third_order_with_exact_jacobian() {
+        let order = observed_order(&mut Dense::new(pendulum_jacobian));
+        assert!((2.85..3.3).contains(&order), "observed order {order}");
+    }
+
+    #[test]
+    fn third_order_with_zero_jacobian() {
+        let order = observed_order(&mut ZeroJacobian::default());
+        assert!((2.85..3.3).contains(&order), "observed order {order}");
+    }
+
+    #[test]
+    fn third_order_with_a_wrong_jacobian() {
+        // Any fixed matrix: the W-method keeps its order.
+        let wrong = |_: f64, _: &[f64]| [[0.3, -2.0, 0.1], [1.0, -4.0, 0.0], [0.5, 0.2, 1.5]];
+        let order = observed_order(&mut Dense::new(wrong));
+        assert!((2.85..3.3).contains(&order), "observed order {order}");
+    }
+
+    #[test]
+    fn embedded_solution_is_second_order() {
+        // The error estimate over one step scales as h^3.
+        let y0 = [1.0, 0.0, 0.5];
+        let estimate = |h: f64| {
+            let mut integ = Rosenbrock::new(3);
+            let mut solver = Dense::new(pendulum_jacobian);
+            pendulum(0.0, &y0, &mut integ.f0);
+            let (err, _) = integ.attempt(
+                &mut pendulum,
+                &mut solver,
+                0.0,
+                h,
+                h,
+                &y0,
+                &Tolerances::new(0.0, 1.0),
+            );
+            err
+        };
+        let order = (estimate(0.02) / estimate(0.01)).log2();
+        assert!(
+            (2.8..3.2).contains(&order),
+            "local error estimate order {order}"
+        );
+    }
+
+    /// The transformed stages give the standard form's step (J-vector products and all).
+    #[test]
+    fn transformed_form_matches_standard_form() {
+        let t = ROS34PW2;
+        let tr = t.transformed();
+        // Gamma^-1 Gamma = I through the transformation: A Gamma = alpha, m Gamma = b.
+        let g = t.gamma_matrix();
+        for i in 0..STAGES {
+            for j in 0..STAGES {
+                let ag: f64 = (0..STAGES).map(|k| tr.a[i][k] * g[k][j]).sum();
+                assert!((ag - t.alpha[i][j]).abs() < 1e-14);
+            }
+            let mg: f64 = (0..STAGES).map(|k| tr.m[k] * g[k][i]).sum();
+            assert!((mg - t.b[i]).abs() < 1e-14);
+        }
+        for (h, y0) in [(0.1, [1.0, 0.3, 0.5]), (0.37, [-0.4, 2.0, 1.5])] {
+            let t0 = 0.25;
+            // Standard form with the exact Jacobian, written out.
+            let jac = pendulum_jacobian(t0, &y0);
+            let mut w = [[0.0; 3]; 3];
+            for r in 0..3 {
+                for c in 0..3 {
+                    w[r][c] = if r == c { 1.0 } else { 0.0 } - h * t.gamma * jac[r][c];
+                }
+            }
+            let mut k = [[0.0; 3]; STAGES];
+            for i in 0..STAGES {
+                let mut arg = y0;
+                let mut gk = [0.0; 3];
+                for j in 0..i {
+                    for c in 0..3 {
+                        arg[c] += t.alpha[i][j] * k[j][c];
+                        gk[c] += t.gamma_lower[i][j] * k[j][c];
+                    }
+                }
+                let mut f = [0.0; 3];
+                pendulum(t0 + tr.nodes[i] * h, &arg, &mut f);
+                let mut r = [0.0; 3];
+                for c in 0..3 {
+                    r[c] = h * f[c] + h * (0..3).map(|d| jac[c][d] * gk[d]).sum::<f64>();
+                }
+                solve_in_place(&w, &mut r);
+                k[i] = r;
+            }
+            let mut y1 = y0;
+            for (i, ki) in k.iter().enumerate() {
+                for c in 0..3 {
+                    y1[c] += t.b[i] * ki[c];
+                }
+            }
+            // The integrator, one fixed step.
+            let mut y = y0;
+            Rosenbrock::new(3)
+                .integrate(
+                    pendulum,
+                    &mut Dense::new(pendulum_jacobian),
+                    t0,
+                    t0 + h,
+                    &mut y,
+                    &fixed(h),
+                    None,
+                    |_, _| {},
+                )
+                .unwrap();
+            for c in 0..3 {
+                assert!((y[c] - y1[c]).abs() < 1e-14, "{c}: {} vs {}", y[c], y1[c]);
+            }
+        }
+    }
+
+    /// Prothero-Robinson: y' = lambda (y - cos t) - sin t, y = cos t. With h |lambda| = 1e4
+    /// fixed steps stay stable and accurate (stiff accuracy); the adaptive integrator needs
+    /// few steps where an explicit method would need |lambda| / 3.3 per unit time.
+    #[test]
+    fn stiff_linear_problem() {
+        let lambda = -1e6;
+        let f = move |t: f64, y: &[f64], d: &mut [f64]| d[0] = lambda * (y[0] - t.cos()) - t.sin();
+        let jac = move |_: f64, _: &[f64]| [[lambda]];
+        let h = 1e4 / -lambda;
+        let mut y = [1.0];
+        let mut worst = 0.0f64;
+        Rosenbrock::new(1)
+            .integrate(
+                f,
+                &mut Dense::new(jac),
+                0.0,
+                1.0,
+                &mut y,
+                &fixed(h),
+                None,
+                |t, y| {
+                    worst = worst.max((y[0] - t.cos()).abs());
+                },
+            )
+            .unwrap();
+        assert!(worst < 1e-6, "error {worst:e}");
+        // A perturbation off the slow manifold is damped within one step (R(-1e4) ~ 1e-4).
+        let mut y = [2.0];
+        let mut after_one = f64::NAN;
+        Rosenbrock::new(1)
+            .integrate(
+                f,
+                &mut Dense::new(jac),
+                0.0,
+                h,
+                &mut y,
+                &fixed(h),
+                None,
+                |t, y| {
+                    if t > 0.0 {
+                        after_one = (y[0] - t.cos()).abs();
+                    }
+                },
+            )
+            .unwrap();
+        assert!(after_one < 1e-3, "{after_one:e}");
+        // Adaptive, tight tolerance: a handful of steps.
+        let mut y = [1.0];
+        let stats = Rosenbrock::new(1)
+            .integrate(
+                f,
+                &mut Dense::new(jac),
+                0.0,
+                1.0,
+                &mut y,
+                &Tolerances::new(1e-8, 1e-10),
+                None,
+                |_, _| {},
+            )
+            .unwrap();
+        assert!((y[0] - 1f64.cos()).abs() < 1e-7, "{}", y[0]);
+        assert!(stats.steps < 2000, "{stats:?}");
+        // With J = 0 the method is explicit and the same problem blows up at this step.
+        let mut y = [1.0];
+        let r = Rosenbrock::new(1).integrate(
+            f,
+            &mut ZeroJacobian::default(),
+            0.0,
+            0.1,
+            &mut y,
+            &fixed(h),
+            None,
+            |_, _| {},
+        );
+        assert!(r.is_err() || !y[0].is_finite() || (y[0] - 0.1f64.cos()).abs() > 1.0);
+    }
+
+    #[test]
+    fn adaptive_accuracy_follows_the_tolerance() {
+        let exact = pendulum_reference();
+        let run = |rel: f64| {
+            let mut y = [1.0, 0.0, 0.5];
+            let stats = Rosenbrock::new(3)
+                .integrate(
+                    pendulum,
+                    &mut Dense::new(pendulum_jacobian),
+                    0.0,
+                    2.0,
+                    &mut y,
+                    &Tolerances::new(rel, rel),
+                    None,
+                    |_, _| {},
+                )
+                .unwrap();
+            let e = (0..3).map(|i| (y[i] - exact[i]).abs()).fold(0.0, f64::max);
+            (e, stats)
+        };
+        let (e5, s5) = run(1e-5);
+        let (e8, s8) = run(1e-8);
+        assert!(e5 < 1e-3 && e8 < 1e-6, "{e5:e} {e8:e}");
+        assert!(e5 / e8 > 30.0, "{e5:e} {e8:e}");
+        assert!(s8.steps > s5.steps);
+        assert_eq!(s8.rhs_calls, 2 + 4 * s8.steps + 3 * s8.rejected, "{s8:?}");
+    }
+
+    #[test]
+    fn outputs_land_exactly_on_the_grid() {
+        let mut times = vec![];
+        let mut y = [1.0, 0.0, 0.5];
+        let tol = Tolerances {
+            h_init: 0.037,
+            ..Tolerances::new(1e-8, 1e-10)
+        };
+        Rosenbrock::new(3)
+            .integrate(
+                pendulum,
+                &mut ZeroJacobian::default(),
+                0.0,
+                1.0,
+                &mut y,
+                &tol,
+                Some(0.01),
+                |t, _| times.push(t),
+            )
+            .unwrap();
+        assert_eq!(times.len(), 101);
+        for (k, &t) in times.iter().enumerate() {
+            assert_eq!(t, k as f64 * 0.01, "output {k}");
+        }
+        times.clear();
+        Rosenbrock::new(3)
+            .integrate(
+                pendulum,
+                &mut ZeroJacobian::default(),
+                0.5,
+                0.725,
+                &mut y,
+                &tol,
+                Some(0.1),
+                |t, _| times.push(t),
+            )
+            .unwrap();
+        assert_eq!(times, [0.5, 0.6, 0.7, 0.725]);
+    }
+
+    #[test]
+    fn failures_are_typed_errors() {
+        // y' = y^2 from 1 blows up at t = 1.
+        let mut y = [1.0];
+        let mut last = 0.0;
+        let err = Rosenbrock::new(1)
+            .integrate(
+                |_, y, d| d[0] = y[0] * y[0],
+                &mut Dense::new(|_: f64, y: &[f64]| [[2.0 * y[0]]]),
+                0.0,
+                2.0,
+                &mut y,
+                &Tolerances::default(),
+                None,
+                |t, _| last = t,
+            )
+            .unwrap_err();
+        let t = match err {
+            IntegrationError::NonFinite { t, .. }
+            | IntegrationError::StepSizeUnderflow { t, .. }
+            | IntegrationError::StepLimit { t, .. } => t,
+        };
+        assert!((0.98..1.02).contains(&t), "{err}");
+        assert_eq!(t, last);
+        // NaN from the right-hand side.
+        let mut y = [1.0, 1.0];
+        let err = Rosenbrock::new(2)
+            .integrate(
+                |t, _, d| {
+                    d[0] = 1.0;
+                    d[1] = if t > 0.5 { f64::NAN } else { 0.0 };
+                },
+                &mut ZeroJacobian::default(),
+                0.0,
+                1.0,
+                &mut y,
+                &Tolerances::default(),
+                None,
+                |_, _| {},
+            )
+            .unwrap_err();
+        assert!(
+            matches!(err, IntegrationError::NonFinite { index: 1, t } if t <= 0.5 && t > 0.49),
+            "{err}"
+        );
+        // Step limit.
+        let mut y = [1.0, 0.0, 0.5];
+        let err = Rosenbrock::new(3)
+            .integrate(
+                pendulum,
+                &mut ZeroJacobian::default(),
+                0.0,
+                10.0,
+                &mut y,
+                &Tolerances {
+                    max_steps: 10,
+                    ..Tolerances::new(1e-10, 1e-12)
+                },
+                None,
+                |_, _| {},
+            )
+            .unwrap_err();
+        assert!(
+            matches!(err, IntegrationError::StepLimit { steps: 10, .. }),
+            "{err}"
+        );
+    }
 }

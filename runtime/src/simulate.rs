@@ -11,6 +11,8 @@ use crate::muscle::{
     activation_rate, add_generalized_forces, contraction_velocity, muscle_length, steady_state_lce,
     MuscleConstants, MuscleError,
 };
+use crate::rosenbrock::Rosenbrock;
+use crate::stiff::StiffSolver;
 use crate::Dynamics;
 use stance_model::{AxisKind, Model, Motion};
 use std::fmt;
@@ -49,6 +51,58 @@ impl Controls {
     }
 }
 
+/// The integration method of a run.
+///
+/// The foot's friction damping (35 elements x 700 N s/m on a light segment) makes the
+/// model stiff: Dormand-Prince is stability-limited (about 2,100 steps and 13,000
+/// right-hand sides per 200 ms whatever the tolerance), RosenbrockW treats that
+/// stiffness implicitly and is limited by accuracy only. On the bundled sidestep
+/// (`tests/stiff_methods.rs`), each at its [`Method::tolerances`]: 5,156 against 14,120
+/// right-hand sides, 0.57 of the time; at rel 5e-4, the loosest tolerance that meets
+/// the same accuracy criterion on that run alone, 2,209 right-hand sides and 0.25 of
+/// the time.
+///
+/// Dormand-Prince is still the default: code that re-integrates a run with
+/// [`crate::integrate::Integrator`] and expects the simulator's exact trajectory relies
+/// on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Explicit Dormand-Prince 5(4) ([`crate::integrate`]).
+    DormandPrince,
+    /// Linearly implicit Rosenbrock-W ROS34PW2 ([`crate::rosenbrock`]) with the
+    /// structured approximate Jacobian of [`crate::stiff`]. The default: about 1.75x
+    /// faster than Dormand-Prince at matched accuracy on the sidestep (20 vs 36 ms).
+    #[default]
+    RosenbrockW,
+}
+
+impl Method {
+    /// The tolerances [`RunConfig::new`] gives a run with this method (pair them: a
+    /// tolerance chosen for one method says little about the other).
+    ///
+    /// Criterion: the peak vertical GRF and the peak |anterior drawer force|,
+    /// |varus/valgus moment| and |internal/external rotation moment| at the knee within
+    /// 0.1 % of a Dormand-Prince rel 1e-9 reference, for the bundled sidestep and for 40
+    /// random perturbations of its heel strike (angles +-5 deg, angular speeds
+    /// +-50 deg/s, pelvis speeds +-0.3 m/s). Dormand-Prince keeps its rel 1e-6, abs 1e-8
+    /// (0 of 40 beyond 0.1 %; 3 at 1e-5, 14 at 1e-4). RosenbrockW: rel 3e-5, abs 3e-7
+    /// (0 of 40, worst 5.8e-4; 2 of 40 at 5e-5 and at 1e-4). The bundled run alone would
+    /// allow rel 5e-4 (6.9e-4 there), but that misses 0.1 % for 23 of the 40 perturbed
+    /// heel strikes (up to 1.3 %): in late stance the lightly loaded foot sticks and
+    /// slips, and a velocity error that the tolerance allows becomes a large
+    /// friction-force error (b_f = 700 N s/m per element).
+    pub fn tolerances(self) -> Tolerances {
+        let (rel, abs) = match self {
+            Method::DormandPrince => (1e-6, 1e-8),
+            Method::RosenbrockW => (3e-5, 3e-7),
+        };
+        Tolerances {
+            max_steps: 200_000,
+            ..Tolerances::new(rel, abs)
+        }
+    }
+}
+
 /// Everything a run needs besides the model and its heel-strike state.
 #[derive(Debug, Clone)]
 pub struct RunConfig {
@@ -61,10 +115,12 @@ pub struct RunConfig {
     /// Output interval, s.
     pub output_dt: f64,
     pub tolerances: Tolerances,
+    pub method: Method,
 }
 
 impl RunConfig {
-    /// 200 ms, outputs every 1 ms, the model's wobbling values, all groups at `stimulation`.
+    /// 200 ms, outputs every 1 ms, the model's wobbling values, all groups at `stimulation`,
+    /// the default [`Method`] with its [`Method::tolerances`].
     pub fn new(model: &Model, stimulation: f64) -> RunConfig {
         RunConfig {
             controls: Controls::constant(model.groups.len(), stimulation),
@@ -75,10 +131,8 @@ impl RunConfig {
                 .collect(),
             duration: 0.2,
             output_dt: 0.001,
-            tolerances: Tolerances {
-                max_steps: 200_000,
-                ..Tolerances::new(1e-6, 1e-8)
-            },
+            tolerances: Method::default().tolerances(),
+            method: Method::default(),
         }
     }
 }
@@ -96,7 +150,17 @@ pub enum SimulationError {
     BadInitialState(String),
     /// The model has no root translation along world z to place the foot on the floor.
     NoVerticalCoordinate,
+    /// The motion left the physical range (e.g. a contact point deeper than
+    /// [`MAX_PENETRATION_M`] below the floor): absurd initial state or controls.
+    Implausible {
+        t: f64,
+        what: String,
+    },
 }
+
+/// Deepest penetration of a contact point below the floor that a run may reach, m. Body
+/// weight compresses the sole by about 1-2 cm; 10 cm means the model went through the floor.
+pub const MAX_PENETRATION_M: f64 = 0.10;
 
 impl fmt::Display for SimulationError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -104,6 +168,7 @@ impl fmt::Display for SimulationError {
             SimulationError::Integration(e) => write!(f, "{e}"),
             SimulationError::Muscle { muscle, error } => write!(f, "muscle '{muscle}': {error}"),
             SimulationError::BadInitialState(why) => write!(f, "bad initial state: {why}"),
+            SimulationError::Implausible { t, what } => write!(f, "the simulation left the physical range at t = {t:.4} s: {what} (check the initial state and controls)"),
             SimulationError::NoVerticalCoordinate => write!(f, "the model has no prismatic root coordinate along world z to place the foot on the floor"),
         }
     }
@@ -356,6 +421,9 @@ impl Trajectory {
 pub struct Simulator<'m, D: Dynamics> {
     pub rhs: Rhs<'m, D>,
     integrator: Integrator,
+    rosenbrock: Rosenbrock,
+    /// The W-matrix of [`Method::RosenbrockW`].
+    pub stiff: StiffSolver<'m, D>,
     /// Initial state of the current run.
     y: Vec<f64>,
     /// Integrated state, and scratch for recording outputs.
@@ -375,6 +443,8 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
         Simulator {
             rhs,
             integrator: Integrator::new(n),
+            rosenbrock: Rosenbrock::new(n),
+            stiff: StiffSolver::new(model, dynamics),
             y: vec![0.0; n],
             work: vec![0.0; n],
             sample: vec![0.0; n],
@@ -413,26 +483,41 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
         let Simulator {
             rhs,
             integrator,
+            rosenbrock,
+            stiff,
             y,
             work,
             states,
             ..
         } = self;
         work.copy_from_slice(y);
-        let stats = integrator
-            .integrate(
-                |t, y, dy| rhs.eval(cfg, t, y, dy),
+        let store = |t: f64, y: &[f64]| {
+            states.push(t);
+            states.extend_from_slice(y);
+        };
+        let f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(cfg, t, y, dy);
+        let stats = match cfg.method {
+            Method::DormandPrince => integrator.integrate(
+                f,
                 0.0,
                 cfg.duration,
                 work,
                 &cfg.tolerances,
                 Some(cfg.output_dt),
-                |t, y| {
-                    states.push(t);
-                    states.extend_from_slice(y);
-                },
-            )
-            .map_err(SimulationError::Integration)?;
+                store,
+            ),
+            Method::RosenbrockW => rosenbrock.integrate(
+                f,
+                &mut stiff.bind(cfg),
+                0.0,
+                cfg.duration,
+                work,
+                &cfg.tolerances,
+                Some(cfg.output_dt),
+                store,
+            ),
+        }
+        .map_err(SimulationError::Integration)?;
         out.clear();
         out.stats = stats;
         for k in 0..self.states.len() / (n + 1) {
@@ -440,7 +525,7 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
             self.sample
                 .copy_from_slice(&self.states[row + 1..row + 1 + n]);
             let t = self.states[row];
-            self.record(cfg, t, out);
+            self.record(cfg, t, out)?;
         }
         Ok(())
     }
@@ -451,7 +536,12 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
     }
 
     /// Evaluates and appends the outputs of the state in `self.sample` at `t`.
-    fn record(&mut self, cfg: &RunConfig, t: f64, out: &mut Trajectory) {
+    fn record(
+        &mut self,
+        cfg: &RunConfig,
+        t: f64,
+        out: &mut Trajectory,
+    ) -> Result<(), SimulationError> {
         let model = self.rhs.model;
         let nq = model.nq();
         let nm = self.rhs.muscles.len();
@@ -470,6 +560,22 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
             out.knee
                 .extend_from_slice(&knee_load(model, f, &self.loads));
         }
+        let lowest = self
+            .rhs
+            .pos
+            .chunks(3)
+            .map(|p| p[2])
+            .fold(f64::INFINITY, f64::min);
+        if lowest < -MAX_PENETRATION_M {
+            return Err(SimulationError::Implausible {
+                t,
+                what: format!(
+                    "a contact point is {:.3} m below the floor (limit {MAX_PENETRATION_M} m)",
+                    -lowest
+                ),
+            });
+        }
+        Ok(())
     }
 }
 

@@ -234,6 +234,7 @@ pub const RHS_STATE_TIME: f64 = 0.03;
 pub fn bench_config(model: &Model) -> Result<(HeelStrike, RunConfig), String> {
     let hs = heel_strike(model)?;
     let mut cfg = hs.cfg.clone();
+    cfg.method = stance_runtime::simulate::Method::DormandPrince;
     cfg.tolerances = Tolerances {
         max_steps: cfg.tolerances.max_steps,
         ..Tolerances::new(SIM_TOLERANCES.0, SIM_TOLERANCES.1)
@@ -287,9 +288,14 @@ fn simulations_per_second<D: Dynamics>(
 
 /// Measures whole simulations of `model` (the reference model) with the generated
 /// folded dynamics, `seconds` per measurement.
-pub fn simulation_cost(model: &Model, seconds: f64) -> Result<SimulationCost, String> {
+pub fn simulation_cost(
+    model: &Model,
+    seconds: f64,
+    cfg: &RunConfig,
+) -> Result<SimulationCost, String> {
     let dynamics = Folded;
-    let (hs, cfg) = bench_config(model)?;
+    let (hs, _) = bench_config(model)?;
+    let cfg = cfg.clone();
     // A mid-stance state, foot loaded, for the right-hand-side timing.
     let mut rhs = Rhs::new(model, &dynamics);
     let mut y = vec![0.0; rhs.state_len()];
@@ -338,13 +344,24 @@ pub fn simulation_cost(model: &Model, seconds: f64) -> Result<SimulationCost, St
 }
 
 fn simulation(model: &Model, seconds: f64) -> Result<(), String> {
-    let c = simulation_cost(model, seconds)?;
-    let (_, cfg) = bench_config(model)?;
+    let (_, dp5) = bench_config(model)?;
+    let mut rosw = dp5.clone();
+    rosw.method = stance_runtime::simulate::Method::RosenbrockW;
+    rosw.tolerances = rosw.method.tolerances();
+    for cfg in [rosw, dp5] {
+        simulation_report(model, seconds, &cfg)?;
+    }
+    Ok(())
+}
+
+fn simulation_report(model: &Model, seconds: f64, cfg: &RunConfig) -> Result<(), String> {
+    let c = simulation_cost(model, seconds, cfg)?;
     println!(
         "\nsimulation ({} ms, outputs every {} ms, generated folded dynamics, \
-         Dormand-Prince 5(4) at rel {:e}, abs {:e}):",
+         {:?} at rel {:e}, abs {:e}):",
         cfg.duration * 1e3,
         cfg.output_dt * 1e3,
+        cfg.method,
         cfg.tolerances.rel,
         cfg.tolerances.abs
     );
