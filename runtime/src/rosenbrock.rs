@@ -540,6 +540,7 @@ fn initial_step<F: FnMut(f64, &[f64], &mut [f64])>(
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // index loops mirror the tableau notation
 mod tests {
     use super::*;
     use crate::integrate::Integrator;
