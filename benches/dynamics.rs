@@ -47,4 +47,42 @@ fn dynamics(c: &mut Criterion) {
 }
 
 criterion_group!(benches, dynamics);
-criterion_main!(benches);
+
+/// The simulation: one right-hand-side evaluation at a loaded mid-stance state, and one
+/// whole 200 ms sidestep with the default integrator (and with Dormand-Prince).
+fn simulation(c: &mut Criterion) {
+    use stance::cli::simfiles::{read_controls, read_heelstrike};
+    use stance_runtime::simulate::{initial_state, Method, Rhs, Simulator, Trajectory};
+    let model = reference();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let heel = read_heelstrike(&root.join("data/sidestep/heelstrike.yaml"), &model)
+        .expect("bundled heel strike");
+    let cfg = read_controls(&root.join("data/sidestep/controls.yaml"), &model)
+        .expect("bundled controls")
+        .run_config(&model);
+    let mut rhs = Rhs::new(&model, &Folded);
+    let mut y = vec![0.0; rhs.state_len()];
+    initial_state(&mut rhs, &cfg, &heel.q, &heel.u, &mut y).expect("initial state");
+    // Press the foot 8 mm into the floor so that the contact elements are loaded.
+    y[model.coordinate_index("pelvis_tz").expect("pelvis_tz")] -= 0.008;
+    let mut dy = vec![0.0; y.len()];
+    c.bench_function("rhs/sidestep_loaded", |b| {
+        b.iter(|| rhs.eval(&cfg, 0.03, black_box(&y), &mut dy))
+    });
+    let mut out = Trajectory::default();
+    for method in [Method::RosenbrockW, Method::DormandPrince] {
+        let mut run = cfg.clone();
+        run.method = method;
+        run.tolerances = method.tolerances();
+        let mut sim = Simulator::new(&model, &Folded);
+        c.bench_function(&format!("simulation_200ms/{method:?}"), |b| {
+            b.iter(|| {
+                sim.run(&run, black_box(&heel.q), &heel.u, &mut out)
+                    .expect("bundled run")
+            })
+        });
+    }
+}
+
+criterion_group!(simulations, simulation);
+criterion_main!(benches, simulations);
