@@ -168,7 +168,12 @@ pub struct Integrator {
 }
 
 /// Root mean square of `v_i / (abs + rel * max(|a_i|, |b_i|))`.
-fn error_norm(v: impl Iterator<Item = f64>, a: &[f64], b: &[f64], tol: &Tolerances) -> f64 {
+pub(crate) fn error_norm(
+    v: impl Iterator<Item = f64>,
+    a: &[f64],
+    b: &[f64],
+    tol: &Tolerances,
+) -> f64 {
     let mut sum = 0.0;
     for ((v, a), b) in v.zip(a).zip(b) {
         let sc = tol.abs + tol.rel * a.abs().max(b.abs());
@@ -270,7 +275,7 @@ impl Integrator {
             tol.h_init
         } else {
             stats.rhs_calls += 1;
-            initial_step(&mut rhs, t0, y, k1, stage, k2, tol, t1 - t0)
+            initial_step(&mut rhs, t0, y, k1, stage, k2, tol, t1 - t0, 0.2)
         }
         .clamp(tol.h_min, tol.h_max);
 
@@ -399,11 +404,12 @@ impl Integrator {
     }
 }
 
-/// Hairer's starting step for a fifth-order method: one explicit Euler probe of
-/// length `h0 = 0.01 |y| / |f|`, then the step whose estimated local error from the
-/// change in `f` meets the tolerance. `f0` = rhs(t0, y); `probe` and `f1` are scratch.
+/// Hairer's starting step: one explicit Euler probe of length `h0 = 0.01 |y| / |f|`,
+/// then the step whose estimated local error from the change in `f` meets the
+/// tolerance; `exponent` is 1/5 for the fifth-order pair, 1/3 for a third-order method.
+/// `f0` = rhs(t0, y); `probe` and `f1` are scratch.
 #[allow(clippy::too_many_arguments)]
-fn initial_step<F: FnMut(f64, &[f64], &mut [f64])>(
+pub(crate) fn initial_step<F: FnMut(f64, &[f64], &mut [f64])>(
     rhs: &mut F,
     t0: f64,
     y: &[f64],
@@ -412,6 +418,7 @@ fn initial_step<F: FnMut(f64, &[f64], &mut [f64])>(
     f1: &mut [f64],
     tol: &Tolerances,
     span: f64,
+    exponent: f64,
 ) -> f64 {
     let d0 = error_norm(y.iter().copied(), y, y, tol);
     let d1 = error_norm(f0.iter().copied(), y, y, tol);
@@ -433,7 +440,7 @@ fn initial_step<F: FnMut(f64, &[f64], &mut [f64])>(
     } else if big <= 1e-15 {
         (h0 * 1e-3).max(1e-6)
     } else {
-        (0.01 / big).powf(0.2)
+        (0.01 / big).powf(exponent)
     };
     (100.0 * h0).min(h1).min(span)
 }

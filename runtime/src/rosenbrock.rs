@@ -35,7 +35,7 @@
 //! first stage of the next step), so four per accepted step and three per rejected one.
 //! [`Rosenbrock::integrate`] does not touch the heap.
 
-use crate::integrate::{IntegrationError, Stats, Tolerances};
+use crate::integrate::{error_norm, initial_step, IntegrationError, Stats, Tolerances};
 
 /// Linear solves with the W-matrix `1/(h gamma) I - J` for the caller's approximation
 /// `J` of the Jacobian of the right-hand side.
@@ -220,16 +220,6 @@ pub struct Rosenbrock {
     prepares: usize,
 }
 
-/// Root mean square of `v_i / (abs + rel * max(|a_i|, |b_i|))`.
-fn error_norm(v: impl Iterator<Item = f64>, a: &[f64], b: &[f64], tol: &Tolerances) -> f64 {
-    let mut sum = 0.0;
-    for ((v, a), b) in v.zip(a).zip(b) {
-        let sc = tol.abs + tol.rel * a.abs().max(b.abs());
-        sum += (v / sc) * (v / sc);
-    }
-    (sum / a.len().max(1) as f64).sqrt()
-}
-
 fn first_non_finite(v: &[f64]) -> Option<usize> {
     v.iter().position(|x| !x.is_finite())
 }
@@ -410,7 +400,7 @@ impl Rosenbrock {
             let Rosenbrock {
                 f0, stage, f_new, ..
             } = self;
-            initial_step(&mut rhs, t0, y, f0, stage, f_new, tol, t1 - t0)
+            initial_step(&mut rhs, t0, y, f0, stage, f_new, tol, t1 - t0, 1.0 / 3.0)
         }
         .clamp(tol.h_min, tol.h_max);
 
@@ -498,45 +488,6 @@ impl Rosenbrock {
         }
         Ok(stats)
     }
-}
-
-/// Hairer's starting step for a third-order method (see `integrate.rs`): an explicit
-/// Euler probe of length `h0 = 0.01 |y| / |f|`, then the step whose local error estimated
-/// from the change in `f` meets the tolerance.
-#[allow(clippy::too_many_arguments)]
-fn initial_step<F: FnMut(f64, &[f64], &mut [f64])>(
-    rhs: &mut F,
-    t0: f64,
-    y: &[f64],
-    f0: &[f64],
-    probe: &mut [f64],
-    f1: &mut [f64],
-    tol: &Tolerances,
-    span: f64,
-) -> f64 {
-    let d0 = error_norm(y.iter().copied(), y, y, tol);
-    let d1 = error_norm(f0.iter().copied(), y, y, tol);
-    let h0 = if d0 < 1e-10 || d1 < 1e-10 {
-        1e-6
-    } else {
-        0.01 * d0 / d1
-    }
-    .min(span)
-    .min(tol.h_max);
-    for i in 0..y.len() {
-        probe[i] = y[i] + h0 * f0[i];
-    }
-    rhs(t0 + h0, probe, f1);
-    let d2 = error_norm((0..y.len()).map(|i| f1[i] - f0[i]), y, y, tol) / h0;
-    let big = d1.max(d2);
-    let h1 = if !big.is_finite() {
-        h0
-    } else if big <= 1e-15 {
-        (h0 * 1e-3).max(1e-6)
-    } else {
-        (0.01 / big).powf(1.0 / 3.0)
-    };
-    (100.0 * h0).min(h1).min(span)
 }
 
 #[cfg(test)]
