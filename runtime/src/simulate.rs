@@ -194,6 +194,8 @@ pub struct Rhs<'m, D: Dynamics> {
     pub qdd: Vec<f64>,
     /// Muscle forces, N.
     pub muscle_force: Vec<f64>,
+    /// Stimulation of each control group at the current time (once per group, not per muscle).
+    stimulation: Vec<f64>,
     /// Total ground reaction force, world frame, N.
     pub grf: [f64; 3],
 }
@@ -214,6 +216,7 @@ impl<'m, D: Dynamics> Rhs<'m, D> {
             tau: vec![0.0; s.nq],
             qdd: vec![0.0; s.nq],
             muscle_force: vec![0.0; s.nmuscle],
+            stimulation: vec![0.0; model.groups.len()],
             grf: [0.0; 3],
         }
     }
@@ -250,9 +253,12 @@ impl<'m, D: Dynamics> Rhs<'m, D> {
                 self.tau[c] -= k[axis] * q[c] + b[axis] * u[c];
             }
         }
+        for (g, stim) in self.stimulation.iter_mut().enumerate() {
+            *stim = cfg.controls.stimulation(g, t);
+        }
         let (da, dl) = dy[2 * nq..].split_at_mut(nm);
         for (i, m) in self.muscles.iter().enumerate() {
-            let stim = cfg.controls.stimulation(self.model.muscles[i].group, t);
+            let stim = self.stimulation[self.model.muscles[i].group];
             let (v, force) = contraction_velocity(m, muscle_length(m, q), act[i], lce[i]);
             add_generalized_forces(m, force, &mut self.tau);
             self.muscle_force[i] = force;
