@@ -14,16 +14,22 @@ fn main() {
     files.sort();
     let mut out = String::new();
     let mut arms = String::new();
+    let mut names = vec![];
     for file in &files {
         println!("cargo:rerun-if-changed={}", file.display());
         let model = stance_model::Model::load(file).unwrap_or_else(|e| panic!("\n{e}\n"));
         out.push_str(&stance_codegen::generate(&model).source);
         let (module, _) = stance_codegen::names(&model);
+        names.push(format!("{:?}", model.name));
         arms.push_str(&format!(
             "        {:?} => Some({module}::Param::new(model).map(|d| visitor.visit(&d))),\n",
             model.name
         ));
     }
+    out.push_str(&format!(
+        "\n/// Names of the models generated from model/.\npub const GENERATED_MODELS: &[&str] = &[{}];\n",
+        names.join(", ")
+    ));
     out.push_str(&format!(
         "\n/// Runs `visitor` on the generated runtime-parameter code of the model with `model.name`,\n\
          /// filled with `model`'s numbers; None when no model of that name was generated.\n\

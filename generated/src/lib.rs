@@ -12,3 +12,22 @@ pub trait Visitor {
     type Output;
     fn visit<D: stance_runtime::Dynamics>(self, dynamics: &D) -> Self::Output;
 }
+
+/// True when code was generated for a model of this name.
+pub fn is_generated(name: &str) -> bool {
+    GENERATED_MODELS.contains(&name)
+}
+
+/// Runs `visitor` on the generated code of a model of `model.name`, filled with `model`'s
+/// numbers (an error if that code does not fit the file), or on the generic dynamics when
+/// no model of that name was generated.
+pub fn visit_or_generic<V: Visitor>(
+    model: &stance_model::Model,
+    visitor: V,
+) -> Result<V::Output, String> {
+    if is_generated(&model.name) {
+        visit_param(model, visitor).expect("a model of this name was generated")
+    } else {
+        Ok(visitor.visit(&stance_runtime::GenericDynamics::new(model.clone())))
+    }
+}

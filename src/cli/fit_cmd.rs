@@ -108,20 +108,13 @@ pub fn run(opts: &FitOptions) -> Result<PathBuf, String> {
             fit_with(self.0, self.1, d)
         }
     }
-    match stance_generated::visit_param(&model, Go(opts, &model)) {
-        Some(result) => result?,
-        None => {
-            println!(
-                "note: no generated code for model '{}'; fitting with the generic dynamics",
-                model.name
-            );
-            fit_with(
-                opts,
-                &model,
-                &stance_runtime::GenericDynamics::new(model.clone()),
-            )
-        }
+    if !stance_generated::is_generated(&model.name) {
+        println!(
+            "note: no generated code for model '{}'; fitting with the generic dynamics",
+            model.name
+        );
     }
+    stance_generated::visit_or_generic(&model, Go(opts, &model))?
 }
 
 fn fit_with<D: Dynamics>(

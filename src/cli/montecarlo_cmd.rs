@@ -106,21 +106,13 @@ pub fn run(opts: &MonteCarloOptions) -> Result<PathBuf, String> {
             run_with(self.0, self.1, d, self.2)
         }
     }
-    match stance_generated::visit_param(&model, Go(opts, &model, &x)) {
-        Some(result) => result?,
-        None => {
-            println!(
-                "note: no generated code for model '{}'; simulating with the generic dynamics",
-                model.name
-            );
-            run_with(
-                opts,
-                &model,
-                &stance_runtime::GenericDynamics::new(model.clone()),
-                &x,
-            )
-        }
+    if !stance_generated::is_generated(&model.name) {
+        println!(
+            "note: no generated code for model '{}'; simulating with the generic dynamics",
+            model.name
+        );
     }
+    stance_generated::visit_or_generic(&model, Go(opts, &model, &x))?
 }
 
 /// The mean heel-strike state and every perturbed variable's name, mean and SD, hashed.

@@ -433,16 +433,7 @@ pub fn run(
             validate_with(self.0, d, self.1, self.2, self.3)
         }
     }
-    match stance_generated::visit_param(&model, Go(&model, dataset, &x, out)) {
-        Some(r) => r?,
-        None => validate_with(
-            &model,
-            &stance_runtime::GenericDynamics::new(model.clone()),
-            dataset,
-            &x,
-            out,
-        ),
-    }
+    stance_generated::visit_or_generic(&model, Go(&model, dataset, &x, out))?
 }
 
 fn validate_with<D: Dynamics>(
