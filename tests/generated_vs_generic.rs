@@ -133,6 +133,19 @@ fn compare(what: &str, a: &impl Dynamics, b: &impl Dynamics, s: &State) {
         6 * NCONTACT,
         "contact points",
     );
+    pair(
+        &mut |o, first| {
+            let (p, rest) = o.split_at_mut(3 * NCONTACT);
+            let (v, poses) = rest.split_at_mut(3 * NCONTACT);
+            if first {
+                a.contact_kinematics(&mut wa, &s.q, &s.u, p, v, poses)
+            } else {
+                b.contact_kinematics(&mut wb, &s.q, &s.u, p, v, poses)
+            }
+        },
+        6 * NCONTACT + 12 * NSEGMENT,
+        "contact kinematics",
+    );
     let (ea, eb) = (a.energy(&mut wa, &s.q, &s.u), b.energy(&mut wb, &s.q, &s.u));
     assert_close(&format!("{what} energy"), &[ea.0, ea.1], &[eb.0, eb.1], TOL);
 }
@@ -203,5 +216,28 @@ fn info_table_matches_the_model() {
         assert_eq!(row.name, c.name);
         assert_eq!(row.joint, m.joints[c.joint].name);
         assert_eq!(row.positive, c.positive);
+    }
+}
+
+/// The generated workspace caches the sines and cosines of the last state: a workspace
+/// reused across states (angles changed one at a time, and changed back) must give the
+/// results of a fresh one, bit for bit.
+#[test]
+fn trig_cache_follows_the_state() {
+    let d = Folded;
+    let mut rng = StdRng::seed_from_u64(5);
+    let mut reused = d.workspace();
+    let base = random_state(&mut rng);
+    let mut q = base.q.clone();
+    for step in 0..3 * NQ {
+        let j = step % NQ;
+        q[j] = if step < NQ { q[j] + 0.1 } else { base.q[j] };
+        let (mut a, mut b) = (vec![0.0; NQ], vec![0.0; NQ]);
+        d.forward_dynamics(&mut reused, &q, &base.u, &base.tau, &base.w, &mut a);
+        d.forward_dynamics(&mut d.workspace(), &q, &base.u, &base.tau, &base.w, &mut b);
+        assert_eq!(
+            a, b,
+            "step {step}: a reused workspace gave other accelerations"
+        );
     }
 }

@@ -90,7 +90,12 @@ struct Body {
 impl Body {
     fn new(outputs: &[Expr]) -> Body {
         let order = schedule(outputs);
-        let ops = count(&order);
+        let mut ops = count(&order);
+        // Sines and cosines of the coordinates are read from the `trig` table, not computed.
+        ops.trig -= order
+            .iter()
+            .filter(|&&e| matches!(node(e), Node::Sin(a) | Node::Cos(a) if matches!(node(a), Node::Input(Input::Q(_)))))
+            .count();
         let mut names: HashMap<Expr, TokenStream> = HashMap::new();
         let mut tokens = TokenStream::new();
         for (k, &e) in order.iter().enumerate() {
@@ -133,6 +138,15 @@ impl Body {
                 Node::Neg(a) => {
                     let a = r(a);
                     quote!(-#a)
+                }
+                Node::Sin(a) | Node::Cos(a) if matches!(node(a), Node::Input(Input::Q(_))) => {
+                    let Node::Input(Input::Q(j)) = node(a) else {
+                        unreachable!()
+                    };
+                    let k = Literal::usize_unsuffixed(
+                        2 * j as usize + usize::from(matches!(n, Node::Cos(_))),
+                    );
+                    quote!(t[#k])
                 }
                 Node::Sin(a) => {
                     let a = r(a);
@@ -203,6 +217,8 @@ struct Signature {
     name: &'static str,
     doc: &'static str,
     args: TokenStream,
+    /// The argument names, to forward them.
+    call: TokenStream,
 }
 
 fn function(
@@ -226,13 +242,31 @@ fn function(
     };
     let args = &sig.args;
     let tokens = body.tokens;
+    let with_trig = format_ident!("{}_with_trig", sig.name);
+    let call = &sig.call;
+    let param_call = match variant {
+        Variant::Folded => quote!(),
+        Variant::Param => quote!(p,),
+    };
+    let wrapper_doc =
+        format!(" [`{with_trig}`] with the sines and cosines computed from `q` first.");
     quote! {
         #[doc = #doc]
         #[doc = ""]
+        #[doc = " `t`: sines and cosines of `q` from [`trig`]."]
         #[doc = #ops]
         #[allow(unused_variables)]
         #[inline(never)]
-        pub fn #name(#param #args) #ret { #tokens }
+        pub fn #with_trig(#param t: &[f64; 2 * NQ], #args) #ret { #tokens }
+
+        #[doc = #doc]
+        #[doc = ""]
+        #[doc = #wrapper_doc]
+        pub fn #name(#param #args) #ret {
+            let mut t = [0.0; 2 * NQ];
+            trig(q, &mut t);
+            #with_trig(#param_call &t, #call)
+        }
     }
 }
 
@@ -273,6 +307,7 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
             name: "mass_matrix",
             doc: " Mass matrix M(q), NQ x NQ row-major.",
             args: quote!(q: &[f64; NQ], m: &mut [f64; NQ * NQ]),
+            call: quote!(q, m),
         },
         vec![("m", f::mass_matrix(model, &vals, &tf))],
         None,
@@ -284,6 +319,7 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
             name: "bias",
             doc: " Coriolis, centrifugal and gravity forces: M qdd + bias = tau + Q_ext.",
             args: quote!(q: &[f64; NQ], u: &[f64; NQ], bias: &mut [f64; NQ]),
+            call: quote!(q, u, bias),
         },
         vec![("bias", bias)],
         None,
@@ -295,6 +331,7 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
             name: "forward_dynamics",
             doc: " Accelerations from generalized forces `tau` and segment wrenches `w` (6 per segment: force, moment about the origin, segment frame).",
             args: quote!(q: &[f64; NQ], u: &[f64; NQ], tau: &[f64; NQ], w: &[f64; 6 * NSEGMENT], qdd: &mut [f64; NQ]),
+            call: quote!(q, u, tau, w, qdd),
         },
         vec![("qdd", qdd)],
         None,
@@ -306,6 +343,7 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
             name: "reaction_loads",
             doc: " Per segment: force then moment its joint transmits from the parent, segment frame at the joint centre.",
             args: quote!(q: &[f64; NQ], u: &[f64; NQ], qdd: &[f64; NQ], w: &[f64; 6 * NSEGMENT], loads: &mut [f64; 6 * NSEGMENT]),
+            call: quote!(q, u, qdd, w, loads),
         },
         vec![("loads", loads)],
         None,
@@ -317,6 +355,7 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
             name: "segment_poses",
             doc: " Per segment: world-from-segment rotation (row-major 9) then origin (3).",
             args: quote!(q: &[f64; NQ], poses: &mut [f64; 12 * NSEGMENT]),
+            call: quote!(q, poses),
         },
         vec![("poses", poses)],
         None,
@@ -328,8 +367,22 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
             name: "contact_points",
             doc: " World position and velocity of every contact point (3 each).",
             args: quote!(q: &[f64; NQ], u: &[f64; NQ], pos: &mut [f64; 3 * NCONTACT], vel: &mut [f64; 3 * NCONTACT]),
+            call: quote!(q, u, pos, vel),
         },
         vec![("pos", pos), ("vel", vel)],
+        None,
+        &mut out,
+    );
+    let (pos, vel) = f::contact_points(model, &vals, &s.q, &s.u);
+    let poses = f::segment_poses(model, &vals, &s.q);
+    emit(
+        Signature {
+            name: "contact_kinematics",
+            doc: " `contact_points` and `segment_poses` in one pass: they share the segment transforms.",
+            args: quote!(q: &[f64; NQ], u: &[f64; NQ], pos: &mut [f64; 3 * NCONTACT], vel: &mut [f64; 3 * NCONTACT], poses: &mut [f64; 12 * NSEGMENT]),
+            call: quote!(q, u, pos, vel, poses),
+        },
+        vec![("pos", pos), ("vel", vel), ("poses", poses)],
         None,
         &mut out,
     );
@@ -339,6 +392,7 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
             name: "energy",
             doc: " (kinetic, potential) energy, J.",
             args: quote!(q: &[f64; NQ], u: &[f64; NQ]),
+            call: quote!(q, u),
         },
         vec![],
         Some((t, v)),
@@ -367,29 +421,85 @@ fn info_table(model: &Model) -> TokenStream {
 fn dynamics_impl(ty: TokenStream, module: TokenStream, param: TokenStream) -> TokenStream {
     quote! {
         impl stance_runtime::Dynamics for #ty {
-            type Workspace = ();
+            type Workspace = TrigCache;
             fn sizes(&self) -> stance_model::Sizes { SIZES }
-            fn workspace(&self) {}
-            fn mass_matrix(&self, _: &mut (), q: &[f64], m: &mut [f64]) {
-                #module::mass_matrix(#param fixed(q), fixed_mut(m))
+            fn workspace(&self) -> TrigCache { TrigCache::default() }
+            fn mass_matrix(&self, ws: &mut TrigCache, q: &[f64], m: &mut [f64]) {
+                let q = fixed(q);
+                #module::mass_matrix_with_trig(#param ws.of(q), q, fixed_mut(m))
             }
-            fn bias(&self, _: &mut (), q: &[f64], u: &[f64], bias: &mut [f64]) {
-                #module::bias(#param fixed(q), fixed(u), fixed_mut(bias))
+            fn bias(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], bias: &mut [f64]) {
+                let q = fixed(q);
+                #module::bias_with_trig(#param ws.of(q), q, fixed(u), fixed_mut(bias))
             }
-            fn forward_dynamics(&self, _: &mut (), q: &[f64], u: &[f64], tau: &[f64], w: &[f64], qdd: &mut [f64]) {
-                #module::forward_dynamics(#param fixed(q), fixed(u), fixed(tau), fixed(w), fixed_mut(qdd))
+            fn forward_dynamics(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], tau: &[f64], w: &[f64], qdd: &mut [f64]) {
+                let q = fixed(q);
+                #module::forward_dynamics_with_trig(#param ws.of(q), q, fixed(u), fixed(tau), fixed(w), fixed_mut(qdd))
             }
-            fn reaction_loads(&self, _: &mut (), q: &[f64], u: &[f64], qdd: &[f64], w: &[f64], loads: &mut [f64]) {
-                #module::reaction_loads(#param fixed(q), fixed(u), fixed(qdd), fixed(w), fixed_mut(loads))
+            fn reaction_loads(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], qdd: &[f64], w: &[f64], loads: &mut [f64]) {
+                let q = fixed(q);
+                #module::reaction_loads_with_trig(#param ws.of(q), q, fixed(u), fixed(qdd), fixed(w), fixed_mut(loads))
             }
-            fn segment_poses(&self, _: &mut (), q: &[f64], poses: &mut [f64]) {
-                #module::segment_poses(#param fixed(q), fixed_mut(poses))
+            fn segment_poses(&self, ws: &mut TrigCache, q: &[f64], poses: &mut [f64]) {
+                let q = fixed(q);
+                #module::segment_poses_with_trig(#param ws.of(q), q, fixed_mut(poses))
             }
-            fn contact_points(&self, _: &mut (), q: &[f64], u: &[f64], pos: &mut [f64], vel: &mut [f64]) {
-                #module::contact_points(#param fixed(q), fixed(u), fixed_mut(pos), fixed_mut(vel))
+            fn contact_points(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], pos: &mut [f64], vel: &mut [f64]) {
+                let q = fixed(q);
+                #module::contact_points_with_trig(#param ws.of(q), q, fixed(u), fixed_mut(pos), fixed_mut(vel))
             }
-            fn energy(&self, _: &mut (), q: &[f64], u: &[f64]) -> (f64, f64) {
-                #module::energy(#param fixed(q), fixed(u))
+            fn contact_kinematics(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], pos: &mut [f64], vel: &mut [f64], poses: &mut [f64]) {
+                let q = fixed(q);
+                #module::contact_kinematics_with_trig(#param ws.of(q), q, fixed(u), fixed_mut(pos), fixed_mut(vel), fixed_mut(poses))
+            }
+            fn energy(&self, ws: &mut TrigCache, q: &[f64], u: &[f64]) -> (f64, f64) {
+                let q = fixed(q);
+                #module::energy_with_trig(#param ws.of(q), q, fixed(u))
+            }
+        }
+    }
+}
+
+/// `trig(q, t)`: sine and cosine of every revolute coordinate, and the per-thread cache
+/// that lets the functions of one state share them.
+fn trig_table(model: &Model) -> TokenStream {
+    let revolute: Vec<usize> = model
+        .coordinates
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.kind == AxisKind::Revolute)
+        .map(|(i, _)| i)
+        .collect();
+    let nrev = revolute.len();
+    let stores = revolute.iter().map(|&j| {
+        let (s, c) = (2 * j, 2 * j + 1);
+        quote!(let (s, c) = q[#j].sin_cos(); t[#s] = s; t[#c] = c;)
+    });
+    quote! {
+        /// The revolute coordinates, whose sines and cosines the functions use.
+        pub const REVOLUTE: [usize; #nrev] = [#(#revolute),*];
+        /// `t[2 j]`, `t[2 j + 1]`: sine and cosine of coordinate j (zero for prismatic ones).
+        pub fn trig(q: &[f64; NQ], t: &mut [f64; 2 * NQ]) {
+            #(#stores)*
+        }
+        /// The [`trig`] table of the last state seen, so that the several functions one
+        /// right-hand side calls at one state compute the sines and cosines once.
+        #[derive(Debug, Clone)]
+        pub struct TrigCache { q: [f64; NQ], t: [f64; 2 * NQ], valid: bool }
+        impl Default for TrigCache {
+            fn default() -> TrigCache { TrigCache { q: [0.0; NQ], t: [0.0; 2 * NQ], valid: false } }
+        }
+        impl TrigCache {
+            /// The table for `q`, recomputed only when an angle differs (bitwise) from the
+            /// last call's.
+            pub fn of(&mut self, q: &[f64; NQ]) -> &[f64; 2 * NQ] {
+                let same = self.valid && REVOLUTE.iter().all(|&j| q[j].to_bits() == self.q[j].to_bits());
+                if !same {
+                    trig(q, &mut self.t);
+                    self.q = *q;
+                    self.valid = true;
+                }
+                &self.t
             }
         }
     }
@@ -415,6 +525,7 @@ pub fn generate(model: &Model) -> Generated {
     let folded = functions(model, Variant::Folded, &mut report);
     let param = functions(model, Variant::Param, &mut report);
     let table = info_table(model);
+    let trig = trig_table(model);
     let segment_names = model.segments.iter().map(|s| s.name.as_str());
     let contact_names = model.contact_points.iter().map(|c| c.name.as_str());
     let name = &model.name;
@@ -446,6 +557,7 @@ pub fn generate(model: &Model) -> Generated {
             pub const CONTACTS: [&str; NCONTACT] = [#(#contact_names),*];
             /// Every state index with its joint, axis and sign.
             #table
+            #trig
 
             fn fixed<const N: usize>(x: &[f64]) -> &[f64; N] {
                 x.try_into().unwrap_or_else(|_| panic!("expected {} values, got {}", N, x.len()))

@@ -64,6 +64,20 @@ pub trait Dynamics: Send + Sync {
         pos: &mut [f64],
         vel: &mut [f64],
     );
+    /// [`Dynamics::contact_points`] and [`Dynamics::segment_poses`] of one state in one
+    /// call (generated code shares their common terms).
+    fn contact_kinematics(
+        &self,
+        ws: &mut Self::Workspace,
+        q: &[f64],
+        u: &[f64],
+        pos: &mut [f64],
+        vel: &mut [f64],
+        poses: &mut [f64],
+    ) {
+        self.contact_points(ws, q, u, pos, vel);
+        self.segment_poses(ws, q, poses);
+    }
     /// (kinetic, potential) energy in J; potential is zero at z = 0 for the model's gravity.
     fn energy(&self, ws: &mut Self::Workspace, q: &[f64], u: &[f64]) -> (f64, f64);
 }

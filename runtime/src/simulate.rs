@@ -233,10 +233,14 @@ impl<'m, D: Dynamics> Rhs<'m, D> {
         let (q, rest) = y.split_at(nq);
         let (u, rest) = rest.split_at(nq);
         let (act, lce) = rest.split_at(nm);
-        self.dynamics
-            .contact_points(&mut self.workspace, q, u, &mut self.pos, &mut self.vel);
-        self.dynamics
-            .segment_poses(&mut self.workspace, q, &mut self.poses);
+        self.dynamics.contact_kinematics(
+            &mut self.workspace,
+            q,
+            u,
+            &mut self.pos,
+            &mut self.vel,
+            &mut self.poses,
+        );
         self.wrenches.fill(0.0);
         self.grf = add_ground_wrenches(
             &self.model.contacts,

@@ -97,6 +97,8 @@ pub struct StiffSolver<'m, D: Dynamics> {
     /// Jacobian diagonal of the activation and L_CE blocks.
     diag: Vec<f64>,
     work: Vec<f64>,
+    /// Reciprocals of the Cholesky factor's diagonal.
+    inv_pivot: Vec<f64>,
     h_gamma: f64,
     /// The state the Jacobian was last computed at.
     last_t: f64,
@@ -170,6 +172,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
             weights: vec![[0.0; 3]; nc],
             diag: vec![0.0; 2 * nm],
             work: vec![0.0; nq],
+            inv_pivot: vec![0.0; nq],
             h_gamma: f64::NAN,
             last_t: f64::NAN,
             last_y: vec![0.0; 2 * nq + 2 * nm],
@@ -421,22 +424,18 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
                 f[r * n + c] = self.mass[r * n + c] * inv + self.damping[r * n + c];
             }
         }
-        // In-place Cholesky, lower triangle: A = L L^T.
+        // In-place Cholesky, lower triangle: A = L L^T, column by column (the rows below
+        // a pivot are independent; every dot product runs over contiguous row prefixes).
         for j in 0..n {
-            let mut d = f[j * n + j];
-            for k in 0..j {
-                d -= f[j * n + k] * f[j * n + k];
-            }
+            let rest = &mut f[j * n..];
+            let (row_j, below) = rest.split_at_mut(n);
             // A non-positive pivot (a broken state) gives NaN: the step is rejected.
-            let d = d.sqrt();
-            f[j * n + j] = d;
+            let d = (row_j[j] - dot(&row_j[..j], &row_j[..j])).sqrt();
+            row_j[j] = d;
             let inv_d = 1.0 / d;
-            for i in j + 1..n {
-                let mut s = f[i * n + j];
-                for k in 0..j {
-                    s -= f[i * n + k] * f[j * n + k];
-                }
-                f[i * n + j] = s * inv_d;
+            self.inv_pivot[j] = inv_d;
+            for row_i in below.chunks_exact_mut(n) {
+                row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) * inv_d;
             }
         }
     }
@@ -449,25 +448,22 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
         let (rq, rest) = r.split_at_mut(n);
         let (ru, rest) = rest.split_at_mut(n);
         // w = M r_u, then L L^T x_u = w.
-        let w = &mut self.work;
-        for (i, wi) in w.iter_mut().enumerate() {
-            let row = &self.mass[i * n..(i + 1) * n];
-            *wi = row.iter().zip(ru.iter()).map(|(m, x)| m * x).sum();
+        let w = &mut self.work[..n];
+        for (wi, row) in w.iter_mut().zip(self.mass.chunks_exact(n)) {
+            *wi = dot(row, ru);
         }
-        let f = &self.factor;
-        for i in 0..n {
-            let mut s = w[i];
-            for k in 0..i {
-                s -= f[i * n + k] * w[k];
-            }
-            w[i] = s / f[i * n + i];
+        let f = &self.factor[..n * n];
+        let inv_pivot = &self.inv_pivot[..n];
+        for (i, row) in f.chunks_exact(n).enumerate() {
+            w[i] = (w[i] - dot(&row[..i], &w[..i])) * inv_pivot[i];
         }
-        for i in (0..n).rev() {
-            let mut s = w[i];
-            for k in i + 1..n {
-                s -= f[k * n + i] * w[k];
+        // L^T x = w by columns of L^T (rows of L): subtract each solved x_i at once.
+        for (i, row) in f.chunks_exact(n).enumerate().rev() {
+            let xi = w[i] * inv_pivot[i];
+            w[i] = xi;
+            for (wk, l) in w[..i].iter_mut().zip(&row[..i]) {
+                *wk -= l * xi;
             }
-            w[i] = s / f[i * n + i];
         }
         ru.copy_from_slice(w);
         for (xq, xu) in rq.iter_mut().zip(ru.iter()) {
@@ -546,6 +542,26 @@ impl<D: Dynamics> WSolver for Bound<'_, '_, D> {
     fn solve(&mut self, rhs: &mut [f64]) {
         self.solver.solve_in_place(rhs);
     }
+}
+
+/// Dot product with four partial sums, so the additions do not form one long
+/// dependency chain (the triangular solves are latency bound otherwise).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ar, br) = (ac.remainder(), bc.remainder());
+    for (x, y) in ac.zip(bc) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ar.iter().zip(br) {
+        tail += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 #[cfg(test)]
