@@ -185,7 +185,8 @@ fn rosenbrock_w_integration_does_not_allocate() {
     assert_eq!(count, 0, "the integration allocated {count} times");
     assert_eq!(outputs, 51);
     assert!(
-        stiff.jacobians() >= stats.steps && stats.steps > 50,
+        stiff.jacobians() * stance_runtime::stiff::JACOBIAN_REUSE >= stats.steps
+            && stats.steps > 50,
         "{stats:?}"
     );
 }
@@ -334,7 +335,7 @@ fn measure_methods() {
     }
     let default = Method::RosenbrockW.tolerances();
     for (rel, abs) in [(5e-4, 5e-6), (default.rel, default.abs)] {
-        for reuse in [2, 5] {
+        for reuse in [1, 2, 5, 10] {
             sim.stiff.jacobian_reuse = reuse;
             let c = with(&cfg, Method::RosenbrockW, rel, abs);
             rows.push(timed(
@@ -346,7 +347,7 @@ fn measure_methods() {
             ));
         }
     }
-    sim.stiff.jacobian_reuse = 1;
+    sim.stiff.jacobian_reuse = stance_runtime::stiff::JACOBIAN_REUSE;
 
     println!(
         "\n| method   rel   abs   | steps | rejected | rhs calls | Jacobians | wall ms | CPU ms | \
@@ -383,15 +384,18 @@ fn measure_methods() {
     use rand::{rngs::StdRng, Rng, SeedableRng};
     use stance_model::AxisKind;
     let samples = env_usize("STIFF_SAMPLES", 40);
+    // (method, rel, abs, Jacobian reuse)
+    let reuse = stance_runtime::stiff::JACOBIAN_REUSE;
     let configs = [
-        (Method::DormandPrince, 1e-6, 1e-8),
-        (Method::DormandPrince, 1e-5, 1e-7),
-        (Method::DormandPrince, 1e-4, 1e-6),
-        (Method::RosenbrockW, 5e-4, 5e-6),
-        (Method::RosenbrockW, 1e-4, 1e-6),
-        (Method::RosenbrockW, 5e-5, 5e-7),
-        (Method::RosenbrockW, 3e-5, 3e-7),
-        (Method::RosenbrockW, 1e-5, 1e-7),
+        (Method::DormandPrince, 1e-6, 1e-8, reuse),
+        (Method::DormandPrince, 1e-5, 1e-7, reuse),
+        (Method::DormandPrince, 1e-4, 1e-6, reuse),
+        (Method::RosenbrockW, 5e-4, 5e-6, reuse),
+        (Method::RosenbrockW, 1e-4, 1e-6, reuse),
+        (Method::RosenbrockW, 5e-5, 5e-7, reuse),
+        (Method::RosenbrockW, 3e-5, 3e-7, 1),
+        (Method::RosenbrockW, 3e-5, 3e-7, reuse),
+        (Method::RosenbrockW, 1e-5, 1e-7, reuse),
     ];
     // Per config: beyond 0.1 %, worst deviation, rhs calls, CPU seconds.
     let mut tally = vec![(0usize, 0.0f64, 0usize, 0.0f64); configs.len()];
@@ -413,12 +417,19 @@ fn measure_methods() {
             }
         }
         let p_ref = peaks(&reference(&mut sim, &cfg, &h));
-        for (k, &(m, rel, abs)) in configs.iter().enumerate() {
+        for (k, &(m, rel, abs, reuse)) in configs.iter().enumerate() {
+            sim.stiff.jacobian_reuse = reuse;
             let c0 = cpu_seconds();
             sim.run(&with(&cfg, m, rel, abs), &h.q, &h.u, &mut out)
                 .unwrap();
             let cpu = cpu_seconds() - c0;
-            let dev = worst(&deviations(&peaks(&out), &p_ref));
+            let devs = deviations(&peaks(&out), &p_ref);
+            let dev = worst(&devs);
+            if dev > 1e-3 {
+                println!(
+                    "  heel strike {done}, {m:?} rel {rel:.0e} reuse {reuse}: deviations {devs:?} (reference peaks {p_ref:?})"
+                );
+            }
             let t = &mut tally[k];
             t.0 += usize::from(dev > 1e-3);
             t.1 = t.1.max(dev);
@@ -430,13 +441,13 @@ fn measure_methods() {
     println!("\n{done} perturbed heel strikes:");
     println!("| method   rel   abs   | beyond 0.1 % | worst   | mean rhs calls | mean CPU ms |");
     println!("|----------------------|--------------|---------|----------------|-------------|");
-    for ((m, rel, abs), t) in configs.iter().zip(&tally) {
+    for ((m, rel, abs, reuse), t) in configs.iter().zip(&tally) {
         println!(
             "| {:8} {rel:.0e} {abs:.0e} | {:>12} | {:7.1e} | {:14} | {:11.2} |",
             if *m == Method::DormandPrince {
-                "DP5"
+                "DP5".to_string()
             } else {
-                "ROS-W"
+                format!("ROS-W/{reuse}")
             },
             format!("{}/{done}", t.0),
             t.1,

@@ -86,7 +86,11 @@ impl Method {
     /// random perturbations of its heel strike (angles +-5 deg, angular speeds
     /// +-50 deg/s, pelvis speeds +-0.3 m/s). Dormand-Prince keeps its rel 1e-6, abs 1e-8
     /// (0 of 40 beyond 0.1 %; 3 at 1e-5, 14 at 1e-4). RosenbrockW: rel 3e-5, abs 3e-7
-    /// (0 of 40, worst 5.8e-4; 2 of 40 at 5e-5 and at 1e-4). The bundled run alone would
+    /// (one Jacobian per step: 0 of 40, worst 5.8e-4; 2 of 40 at 5e-5 and at 1e-4. With
+    /// the default one per [`crate::stiff::JACOBIAN_REUSE`] = 5 steps, 12 % faster: 1 of
+    /// 40, heel strike 13's internal-rotation peak at 1.35e-3, a peak that converges
+    /// erratically under either setting: 5.8e-4 / 1.35e-3 at rel 3e-5, 7.7e-4 / 1.8e-3
+    /// at 1e-5, 8.5e-5 / 2.3e-4 at 3e-6 for reuse 1 / 5). The bundled run alone would
     /// allow rel 5e-4 (6.9e-4 there), but that misses 0.1 % for 23 of the 40 perturbed
     /// heel strikes (up to 1.3 %): in late stance the lightly loaded foot sticks and
     /// slips, and a velocity error that the tolerance allows becomes a large

@@ -117,6 +117,13 @@ pub struct StiffSolver<'m, D: Dynamics> {
     pub jacobian_reuse: usize,
 }
 
+/// Default of [`StiffSolver::jacobian_reuse`]: on the bundled sidestep one Jacobian per 5
+/// steps leaves steps and peak-load accuracy as they are and runs 12 % faster (16.9
+/// against 19.3 ms); over 40 perturbed heel strikes it is 1 against 0 beyond 0.1 % of the
+/// reference (see [`crate::simulate::Method::tolerances`]; `tests/stiff_methods.rs`,
+/// `measure_methods`).
+pub const JACOBIAN_REUSE: usize = 5;
+
 /// Relative step of the L_CE forward difference, in optimal CE lengths.
 const LCE_STEP: f64 = 1e-7;
 
@@ -181,7 +188,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
             age: 0,
             prepared_t: f64::NAN,
             prepared_y: vec![0.0; 2 * nq + 2 * nm],
-            jacobian_reuse: 1,
+            jacobian_reuse: JACOBIAN_REUSE,
             movers,
         }
     }
@@ -546,6 +553,7 @@ impl<D: Dynamics> WSolver for Bound<'_, '_, D> {
 
 /// Dot product with four partial sums, so the additions do not form one long
 /// dependency chain (the triangular solves are latency bound otherwise).
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
