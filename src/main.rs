@@ -112,6 +112,10 @@ enum Command {
         checkpoint_every: u64,
         #[arg(long)]
         quiet: bool,
+        /// Low-pass cutoff (Hz) of the kinematics behind the heel-strike speeds only
+        /// (zero-lag Butterworth); overrides the data set's speed_filter_hz.
+        #[arg(long, value_name = "HZ")]
+        speed_filter_hz: Option<f64>,
     },
     /// Validate a fit: Table 3, knee-load peaks, plots like Figs 4, 6 and 7, a Markdown report.
     Validate {
@@ -125,6 +129,10 @@ enum Command {
         /// Results folder (default results/validate).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Low-pass cutoff (Hz) of the kinematics behind the heel-strike speeds only
+        /// (zero-lag Butterworth); overrides the data set's speed_filter_hz.
+        #[arg(long, value_name = "HZ")]
+        speed_filter_hz: Option<f64>,
     },
     /// The whole pipeline on the bundled SYNTHETIC sidestep: quick fit, validation, knee loads.
     Pipeline {
@@ -182,6 +190,10 @@ enum Command {
         /// Samples per chunk written at once (default: 256, at least 16 per thread); changes nothing in the results.
         #[arg(long, hide = true)]
         chunk: Option<u64>,
+        /// Low-pass cutoff (Hz) of the kinematics behind the heel-strike speeds only
+        /// (zero-lag Butterworth); overrides the data set's speed_filter_hz.
+        #[arg(long, value_name = "HZ")]
+        speed_filter_hz: Option<f64>,
     },
     /// Join the shard folders of one `stance montecarlo` run into OUT (the file a single run gives) and report.
     Merge {
@@ -245,6 +257,7 @@ fn main() -> ExitCode {
             resume,
             checkpoint_every,
             quiet,
+            speed_filter_hz,
         } => {
             let opts = stance::cli::fit_cmd::FitOptions {
                 model: model.unwrap_or_else(stance::cli::simulate_cmd::default_model),
@@ -258,6 +271,7 @@ fn main() -> ExitCode {
                 resume,
                 checkpoint_every,
                 quiet,
+                speed_filter_hz,
             };
             stance::cli::fit_cmd::run(&opts).map(|_| ())
         }
@@ -266,11 +280,13 @@ fn main() -> ExitCode {
             dataset,
             model,
             out,
+            speed_filter_hz,
         } => stance::cli::validate_cmd::run(
             &model.unwrap_or_else(stance::cli::simulate_cmd::default_model),
             &dataset.unwrap_or_else(|| stance::cli::synth_cmd::default_out().join("dataset.yaml")),
             &fit.unwrap_or_else(|| stance::cli::fit_cmd::default_out().join("fit.json")),
             &out.unwrap_or_else(|| PathBuf::from("results/validate")),
+            speed_filter_hz,
         )
         .map(|_| ()),
         Command::Pipeline {
@@ -290,6 +306,7 @@ fn main() -> ExitCode {
                 resume: false,
                 checkpoint_every: 500,
                 quiet: false,
+                speed_filter_hz: None,
             };
             stance::cli::fit_cmd::run(&opts)
                 .and_then(|fit| {
@@ -298,6 +315,7 @@ fn main() -> ExitCode {
                         &opts.dataset,
                         &fit,
                         &out.join("validate"),
+                        opts.speed_filter_hz,
                     )
                 })
                 .map(|report| println!("report: {}", report.display()))
@@ -317,6 +335,7 @@ fn main() -> ExitCode {
             quiet,
             fail_sample,
             chunk,
+            speed_filter_hz,
         } => {
             use stance::cli::montecarlo_cmd::{self as mc, MonteCarloOptions};
             let defaults = MonteCarloOptions::default();
@@ -340,6 +359,7 @@ fn main() -> ExitCode {
                     fail_samples: fail_sample,
                     quiet,
                     chunk,
+                    speed_filter_hz,
                 };
                 match slurm_script {
                     Some(shards) => mc::slurm_script(&opts, shards, threads.unwrap_or(8))

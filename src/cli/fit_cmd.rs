@@ -9,7 +9,7 @@ use crate::fit::optimize::{
     self, AnnealConfig, Checkpoint, CmaesConfig, Method, Minimizer, Objective, Optimizer, Outcome,
     Progress, Settings,
 };
-use crate::trials::{read_dataset, Target, MEASURED, SAMPLES};
+use crate::trials::{read_dataset_with, DatasetFile, SpeedFilter, Target, MEASURED, SAMPLES};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde_json::json;
@@ -35,6 +35,19 @@ pub struct FitOptions {
     pub resume: bool,
     pub checkpoint_every: u64,
     pub quiet: bool,
+    /// `--speed-filter-hz`: overrides the data set's `speed_filter_hz`.
+    pub speed_filter_hz: Option<f64>,
+}
+
+/// The `--speed-filter-hz` flag of fit, validate and montecarlo, checked.
+pub fn speed_filter_flag(hz: Option<f64>) -> Result<Option<SpeedFilter>, String> {
+    hz.map(|hz| SpeedFilter::new(hz, "--speed-filter-hz"))
+        .transpose()
+}
+
+/// How a report names the initial speeds' filter ("none" when unfiltered).
+pub fn speed_filter_text(hz: Option<f64>) -> String {
+    hz.map_or("none".into(), |hz| format!("{hz} Hz"))
 }
 
 /// A generic start: every stimulation 0.2, wobbling values mid-range (not the truth).
@@ -122,7 +135,8 @@ fn fit_with<D: Dynamics>(
     model: &Model,
     dynamics: &D,
 ) -> Result<PathBuf, String> {
-    let (dataset, _, trials) = read_dataset(model, &opts.dataset)?;
+    let filter = speed_filter_flag(opts.speed_filter_hz)?;
+    let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
     let target = Target::new(trials)?;
     let problem = Problem::new(model, dynamics, &target, RunConfig::new(model, 0.0));
     let layout = problem.layout.clone();
@@ -156,6 +170,10 @@ fn fit_with<D: Dynamics>(
     for (j, why) in &target.excluded {
         println!("  left out: {}: {why}", MEASURED[*j]);
     }
+    println!(
+        "  initial speeds: central differences; low-pass filter: {}",
+        speed_filter_text(dataset.speed_filter_hz)
+    );
     let bar = progress_bar(opts.max_evaluations, opts.quiet);
     let start = Instant::now();
     let done_before = optimizer.evaluations();
@@ -172,8 +190,7 @@ fn fit_with<D: Dynamics>(
         model,
         &problem,
         &outcome,
-        &dataset.description,
-        dataset.synthetic,
+        &dataset,
         seconds,
         outcome.evaluations - done_before,
     )
@@ -185,11 +202,11 @@ fn write_results<D: Dynamics>(
     model: &Model,
     problem: &Problem<'_, D>,
     outcome: &Outcome,
-    description: &str,
-    synthetic: bool,
+    dataset: &DatasetFile,
     seconds: f64,
     new_evaluations: u64,
 ) -> Result<PathBuf, String> {
+    let (description, synthetic) = (&dataset.description, dataset.synthetic);
     let layout = &problem.layout;
     let mut cfg = problem.base.clone();
     layout.apply(&outcome.best_x, &mut cfg);
@@ -198,6 +215,7 @@ fn write_results<D: Dynamics>(
         "data": if synthetic { "SYNTHETIC" } else { "measured" },
         "dataset": opts.dataset.display().to_string(),
         "dataset_description": description,
+        "speed_filter_hz": dataset.speed_filter_hz,
         "model": opts.model.display().to_string(),
         "cost_J": outcome.best_f,
         "validity_limit": limit,

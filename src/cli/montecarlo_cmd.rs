@@ -7,8 +7,9 @@
 //! run is complete, `summary.md`, `percentiles.csv` and `histograms.png`.
 
 use crate::cli::check::load;
+use crate::cli::fit_cmd::speed_filter_flag;
 use crate::cli::output::write_atomic;
-use crate::cli::validate_cmd::fitted_parameters;
+use crate::cli::validate_cmd::{fit_speed_filter_note, fitted_parameters};
 use crate::fit::cost::Problem;
 use crate::montecarlo::report::{print_summary, write_report, Timing};
 use crate::montecarlo::table::{
@@ -16,7 +17,7 @@ use crate::montecarlo::table::{
     PerturbedEntry, ResultsFile, FORMAT, RUN_JSON, SAMPLES_CSV,
 };
 use crate::montecarlo::{Config, SampleOutcome, Sampler, Shard, Study};
-use crate::trials::{read_dataset, Target};
+use crate::trials::{read_dataset_with, Target};
 use indicatif::{ProgressBar, ProgressStyle};
 use stance_model::Model;
 use stance_runtime::simulate::RunConfig;
@@ -51,6 +52,8 @@ pub struct MonteCarloOptions {
     /// Samples per chunk written at once (default [`crate::montecarlo::chunk_size`]);
     /// changes nothing in the results.
     pub chunk: Option<u64>,
+    /// `--speed-filter-hz`: overrides the data set's `speed_filter_hz`.
+    pub speed_filter_hz: Option<f64>,
 }
 
 impl Default for MonteCarloOptions {
@@ -69,6 +72,7 @@ impl Default for MonteCarloOptions {
             fail_samples: vec![],
             quiet: false,
             chunk: None,
+            speed_filter_hz: None,
         }
     }
 }
@@ -178,7 +182,8 @@ fn run_with<D: Dynamics>(
             model.name
         ));
     }
-    let (dataset, _, trials) = read_dataset(model, &opts.dataset)?;
+    let filter = speed_filter_flag(opts.speed_filter_hz)?;
+    let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
     let target = Target::new(trials)?;
     let problem = Problem::new(model, dynamics, &target, RunConfig::new(model, 0.0));
     if x.len() != problem.layout.len() {
@@ -216,13 +221,18 @@ fn run_with<D: Dynamics>(
         synthetic: dataset.synthetic,
         dataset: opts.dataset.display().to_string(),
         dataset_description: dataset.description.clone(),
+        speed_filter_hz: dataset.speed_filter_hz,
         fit: opts.fit.display().to_string(),
         model_file: opts.model.display().to_string(),
         trials: target.trials.len(),
         parameters: x.to_vec(),
         perturbed: sampler.vars.iter().map(PerturbedEntry::new).collect(),
     };
-    if let Some(note) = fit_dataset_note(&opts.fit, &opts.dataset) {
+    let notes = [
+        fit_dataset_note(&opts.fit, &opts.dataset),
+        fit_speed_filter_note(&opts.fit, dataset.speed_filter_hz),
+    ];
+    for note in notes.iter().flatten() {
         println!("{note}");
     }
 
@@ -557,9 +567,12 @@ pub fn slurm_script(opts: &MonteCarloOptions, shards: u64, cpus: usize) -> Resul
     let a = |p: &Path| sh(&absolute(p).display().to_string());
     let out = a(&opts.out);
     let per = opts.n.div_ceil(shards);
-    let mut hook = String::new();
+    let mut extra = String::new();
+    if let Some(hz) = opts.speed_filter_hz {
+        extra.push_str(&format!(" --speed-filter-hz {hz}"));
+    }
     for i in &opts.fail_samples {
-        hook.push_str(&format!(" --fail-sample {i}"));
+        extra.push_str(&format!(" --fail-sample {i}"));
     }
     Ok(format!(
         r#"#!/bin/bash
@@ -597,7 +610,7 @@ case "${{1:-submit}}" in
       --fit {fit} \
       --dataset {dataset} \
       --model {model} \
-      --shard "$K/$SHARDS" --out "$OUT/shard-$K" --threads "${{SLURM_CPUS_PER_TASK:-1}}" --resume{hook}
+      --shard "$K/$SHARDS" --out "$OUT/shard-$K" --threads "${{SLURM_CPUS_PER_TASK:-1}}" --resume{extra}
     ;;
   merge)
     dirs=()

@@ -3,10 +3,11 @@
 //! Figs. 4 and 6, and a Markdown summary in a results folder.
 
 use crate::cli::check::load;
+use crate::cli::fit_cmd::{speed_filter_flag, speed_filter_text};
 use crate::cli::output::write_atomic;
 use crate::cli::simulate_cmd::{figure, panel, register_font, temp_path, COLORS};
 use crate::fit::cost::{rms_over_sd, simulated_variables, Problem};
-use crate::trials::{read_dataset, Target, MEASURED, SAMPLES};
+use crate::trials::{read_dataset_with, Target, MEASURED, SAMPLES};
 use plotters::prelude::*;
 use stance_model::Model;
 use stance_runtime::simulate::{RunConfig, Simulator, Trajectory};
@@ -163,13 +164,15 @@ fn unit(j: usize) -> &'static str {
     }
 }
 
-/// Markdown summary that reads like the paper's Results.
+/// Markdown summary that reads like the paper's Results; `speed_filter_hz` is the
+/// cutoff of the kinematics behind the initial speeds (None: unfiltered).
 pub fn report(
     model: &Model,
     target: &Target,
     v: &Validation,
     synthetic: bool,
     source: &str,
+    speed_filter_hz: Option<f64>,
 ) -> String {
     let mut r = String::new();
     let label = if synthetic {
@@ -179,9 +182,10 @@ pub fn report(
     };
     let _ = writeln!(
         r,
-        "# Validation of the fitted simulation\n\nData: {source}: {label}, {} trials. Model: {}.\n",
+        "# Validation of the fitted simulation\n\nData: {source}: {label}, {} trials. Model: {}. Initial speeds: central differences of the kinematics; low-pass filter (zero-lag Butterworth): {}.\n",
         target.trials.len(),
-        model.name
+        model.name,
+        speed_filter_text(speed_filter_hz)
     );
     let limit = target.validity_limit();
     let _ = writeln!(
@@ -417,23 +421,49 @@ pub fn fitted_parameters(fit: &Path) -> Result<Vec<f64>, String> {
         .collect()
 }
 
-/// Validates the fit in `fit_json` against `dataset`, writing the report into `out`.
+/// A note when the fit's initial speeds were filtered otherwise than `used` (a fit.json
+/// without the key predates the filter: unfiltered).
+pub fn fit_speed_filter_note(fit: &Path, used: Option<f64>) -> Option<String> {
+    let text = std::fs::read_to_string(fit).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let theirs = v.get("speed_filter_hz").and_then(|x| x.as_f64());
+    (theirs != used).then(|| {
+        format!(
+            "note: {} was fitted with the initial speeds' low-pass filter {}, these use {}",
+            fit.display(),
+            speed_filter_text(theirs),
+            speed_filter_text(used)
+        )
+    })
+}
+
+/// Validates the fit in `fit_json` against `dataset`, writing the report into `out`;
+/// `speed_filter_hz` overrides the data set's.
 pub fn run(
     model_path: &Path,
     dataset: &Path,
     fit_json: &Path,
     out: &Path,
+    speed_filter_hz: Option<f64>,
 ) -> Result<PathBuf, String> {
     let model = load(model_path)?;
     let x = fitted_parameters(fit_json)?;
-    struct Go<'a>(&'a Model, &'a Path, &'a [f64], &'a Path);
+    struct Go<'a>(
+        &'a Model,
+        &'a Path,
+        &'a [f64],
+        &'a Path,
+        &'a Path,
+        Option<f64>,
+    );
     impl stance_generated::Visitor for Go<'_> {
         type Output = Result<PathBuf, String>;
         fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
-            validate_with(self.0, d, self.1, self.2, self.3)
+            validate_with(self.0, d, self.1, self.2, self.3, self.4, self.5)
         }
     }
-    stance_generated::visit_or_generic(&model, Go(&model, dataset, &x, out))?
+    let go = Go(&model, dataset, &x, fit_json, out, speed_filter_hz);
+    stance_generated::visit_or_generic(&model, go)?
 }
 
 fn validate_with<D: Dynamics>(
@@ -441,9 +471,15 @@ fn validate_with<D: Dynamics>(
     dynamics: &D,
     dataset: &Path,
     x: &[f64],
+    fit_json: &Path,
     out: &Path,
+    speed_filter_hz: Option<f64>,
 ) -> Result<PathBuf, String> {
-    let (ds, _, trials) = read_dataset(model, dataset)?;
+    let filter = speed_filter_flag(speed_filter_hz)?;
+    let (ds, _, trials) = read_dataset_with(model, dataset, filter)?;
+    if let Some(note) = fit_speed_filter_note(fit_json, ds.speed_filter_hz) {
+        println!("{note}");
+    }
     let target = Target::new(trials)?;
     let problem = Problem::new(model, dynamics, &target, RunConfig::new(model, 0.0));
     if x.len() != problem.layout.len() {
@@ -466,6 +502,7 @@ fn validate_with<D: Dynamics>(
             &v,
             ds.synthetic,
             &dataset.display().to_string(),
+            ds.speed_filter_hz,
         ),
     )?;
     println!(

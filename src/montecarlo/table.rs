@@ -132,6 +132,9 @@ pub struct Manifest {
     pub synthetic: bool,
     pub dataset: String,
     pub dataset_description: String,
+    /// Low-pass cutoff of the kinematics behind the initial speeds, Hz; null: unfiltered.
+    #[serde(default)]
+    pub speed_filter_hz: Option<f64>,
     pub fit: String,
     pub model_file: String,
     pub trials: usize,

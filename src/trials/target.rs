@@ -1,9 +1,11 @@
 //! Measured trials to a fitting target: stance detection, 1 ms resampling, initial states,
 //! ensemble mean and between-trial SD of the paper's 12 measured variables.
 
-use super::table::Table;
+use super::filter::SpeedFilter;
+use super::table::{interpolate, Table};
 use serde::Deserialize;
 use stance_model::{AxisKind, Model};
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -149,12 +151,59 @@ fn mapped<'a>(table: &'a Table, c: &Column, what: &str) -> Result<(usize, &'a [f
     Ok((k, &table.columns[k]))
 }
 
-/// Every complete stance phase of `grf` as a trial, with kinematics from `kin`.
+/// Every complete stance phase of `grf` as a trial, with kinematics from `kin`; initial
+/// speeds from the kinematics as read (no filtering).
 pub fn read_trials(
     model: &Model,
     kin: &Table,
     grf: &Table,
     mapping: &Mapping,
+) -> Result<Vec<Trial>, String> {
+    read_trials_with(model, kin, grf, mapping, None)
+}
+
+/// The columns of `coords` ((coordinate, column, scale)) that the initial speeds are
+/// differenced from: as read, or low-passed by `filter` (which needs even sampling).
+fn speed_columns<'a>(
+    kin: &'a Table,
+    coords: &[(usize, usize, f64)],
+    filter: Option<&SpeedFilter>,
+) -> Result<Vec<Cow<'a, [f64]>>, String> {
+    let Some(f) = filter else {
+        return Ok(coords
+            .iter()
+            .map(|c| Cow::from(&kin.columns[c.1][..]))
+            .collect());
+    };
+    let t = kin.time();
+    let dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+    let (lo, hi) = t
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .fold((f64::MAX, 0.0f64), |(lo, hi), d| (lo.min(d), hi.max(d)));
+    if hi - lo > 0.01 * dt {
+        return Err(format!(
+            "{}: time steps from {lo} to {hi} s; {} {} needs evenly sampled kinematics: resample them, or leave the filter out",
+            kin.file, f.source, f.cutoff_hz
+        ));
+    }
+    coords
+        .iter()
+        .map(|c| {
+            f.apply(&kin.columns[c.1], 1.0 / dt, &kin.file)
+                .map(Cow::from)
+        })
+        .collect()
+}
+
+/// [`read_trials`] with the kinematics behind the initial speeds (only) low-passed by
+/// `speed_filter`; coordinates and target values stay as read.
+pub fn read_trials_with(
+    model: &Model,
+    kin: &Table,
+    grf: &Table,
+    mapping: &Mapping,
+    speed_filter: Option<&SpeedFilter>,
 ) -> Result<Vec<Trial>, String> {
     let axis = |a: &str| mapping.grf.get(a).expect("checked on read");
     let (_, fz_raw) = mapped(grf, axis("z"), "grf z")?;
@@ -186,6 +235,7 @@ pub fn read_trials(
         .map(|a| mapped(grf, axis(a), a).map(|(k, _)| (k, axis(a).sign)))
         .collect::<Result<_, _>>()?;
     let kin_dt = kin.time()[1] - kin.time()[0];
+    let speed_cols = speed_columns(kin, &coords, speed_filter)?;
     let forward = model.coordinate_index("pelvis_ty");
     let mut trials = vec![];
     for (onset, end) in phases {
@@ -210,17 +260,19 @@ pub fn read_trials(
         }
         let mut q0 = vec![0.0; model.nq()];
         let mut u0 = vec![0.0; model.nq()];
-        for &(i, k, scale) in &coords {
+        for (&(i, k, scale), speed_col) in coords.iter().zip(&speed_cols) {
             let at = |t: f64| scale * kin.interpolate(k, t);
+            let speed_at = |t: f64| scale * interpolate(kin.time(), speed_col, t);
             q0[i] = at(hs);
             // Central difference over the data's own sample interval, one-sided where
-            // heel strike is the first kinematic sample; no filtering.
+            // heel strike is the first kinematic sample; of the data as read unless a
+            // speed filter is given.
             let back = if hs - kin_dt >= t0 - 1e-9 {
                 kin_dt
             } else {
                 0.0
             };
-            u0[i] = (at(hs + kin_dt) - at(hs - back)) / (kin_dt + back);
+            u0[i] = (speed_at(hs + kin_dt) - speed_at(hs - back)) / (kin_dt + back);
             if let Some(j) = MEASURED
                 .iter()
                 .position(|m| *m == model.coordinates[i].name)
@@ -312,6 +364,12 @@ impl Target {
 }
 
 /// A data set file: the mapping and the (kinematics, GRF) file pairs, paths relative to it.
+///
+/// `speed_filter_hz` (optional, Hz): low-pass the kinematics with a zero-lag Butterworth
+/// (2nd order, forward and backward; see [`super::filter::filtfilt`]) before the central
+/// differences that give each trial's heel-strike speeds. Coordinates and target values
+/// are never filtered. Left out (the default), the speeds are differences of the data as
+/// read, as in the paper.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetFile {
@@ -321,6 +379,10 @@ pub struct DatasetFile {
     pub synthetic: bool,
     pub mapping: String,
     pub trials: Vec<TrialFiles>,
+    /// Low-pass cutoff of the kinematics behind the initial speeds, Hz; None: no filter.
+    /// After [`read_dataset_with`], the cutoff used (the override when one was given).
+    #[serde(default)]
+    pub speed_filter_hz: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -335,17 +397,39 @@ pub fn read_dataset(
     model: &Model,
     path: &Path,
 ) -> Result<(DatasetFile, Mapping, Vec<Trial>), String> {
+    read_dataset_with(model, path, None)
+}
+
+/// [`read_dataset`] with `speed_filter` (e.g. from a command-line flag) in place of the
+/// file's own `speed_filter_hz`; the returned file's `speed_filter_hz` is the cutoff used.
+pub fn read_dataset_with(
+    model: &Model,
+    path: &Path,
+    speed_filter: Option<SpeedFilter>,
+) -> Result<(DatasetFile, Mapping, Vec<Trial>), String> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
-    let ds: DatasetFile = serde_yaml::from_str(&text)
+    let mut ds: DatasetFile = serde_yaml::from_str(&text)
         .map_err(|e| format!("{file}:{}: {e}", e.location().map_or(0, |l| l.line())))?;
+    let filter = match (speed_filter, ds.speed_filter_hz) {
+        (Some(f), _) => Some(f),
+        (None, Some(hz)) => Some(SpeedFilter::new(hz, format!("{file}: speed_filter_hz"))?),
+        (None, None) => None,
+    };
+    ds.speed_filter_hz = filter.as_ref().map(|f| f.cutoff_hz);
     let dir = path.parent().unwrap_or(Path::new("."));
     let mapping = Mapping::read(&dir.join(&ds.mapping))?;
     let mut trials = vec![];
     for pair in &ds.trials {
         let kin = Table::read(&dir.join(&pair.kinematics))?;
         let grf = Table::read(&dir.join(&pair.grf))?;
-        trials.extend(read_trials(model, &kin, &grf, &mapping)?);
+        trials.extend(read_trials_with(
+            model,
+            &kin,
+            &grf,
+            &mapping,
+            filter.as_ref(),
+        )?);
     }
     Ok((ds, mapping, trials))
 }

@@ -1,0 +1,282 @@
+//! Zero-lag Butterworth low-pass (forward and backward) of the kinematics behind the heel-strike speeds.
+
+use std::f64::consts::{PI, SQRT_2};
+
+/// Cutoff periods of reflected signal added before and after a series, so that the
+/// filter's start-up transient has died away where the data begin.
+pub const PAD_PERIODS: f64 = 3.0;
+
+/// The usual range, for messages.
+const USUAL: &str = "6-15 Hz is usual for running and cutting";
+
+/// Winter's (2009, *Biomechanics and Motor Control of Human Movement*, sec. 3.4.4)
+/// correction of the cutoff of a 2nd-order Butterworth low-pass applied `passes` times:
+/// C = (2^(1/passes) - 1)^(1/4), 0.802 for the forward and backward pass. Each pass is
+/// designed for the warped cutoff divided by C, so that the whole filter, not each pass,
+/// is -3 dB at the requested cutoff.
+pub fn cutoff_correction(passes: u32) -> f64 {
+    (2f64.powf(1.0 / f64::from(passes)) - 1.0).powf(0.25)
+}
+
+/// A 2nd-order low-pass y[n] = a0 (x[n] + 2 x[n-1] + x[n-2]) + b1 y[n-1] + b2 y[n-2].
+#[derive(Debug, Clone, Copy)]
+struct Biquad {
+    a0: f64,
+    b1: f64,
+    b2: f64,
+}
+
+impl Biquad {
+    /// One pass of the double-pass Butterworth of `cutoff_hz` (bilinear transform with a
+    /// prewarped cutoff, corrected by [`cutoff_correction`] for 2 passes).
+    fn double_pass_butterworth(cutoff_hz: f64, sample_hz: f64) -> Biquad {
+        let w = (PI * cutoff_hz / sample_hz).tan() / cutoff_correction(2);
+        let d = 1.0 + SQRT_2 * w + w * w;
+        Biquad {
+            a0: w * w / d,
+            b1: 2.0 * (1.0 - w * w) / d,
+            b2: -(1.0 - SQRT_2 * w + w * w) / d,
+        }
+    }
+
+    /// Delay at zero frequency, samples: a ramp comes out this much late.
+    fn delay(&self) -> f64 {
+        (4.0 * self.a0 + self.b1 + 2.0 * self.b2) / (4.0 * self.a0)
+    }
+
+    /// One causal pass over `x` (at least 2 samples), started in the steady state of the
+    /// line through its first two samples, so that a constant or a ramp has no transient.
+    fn pass(&self, x: &[f64]) -> Vec<f64> {
+        let slope = x[1] - x[0];
+        let lag = slope * self.delay();
+        let (mut x1, mut x2) = (x[0] - slope, x[0] - 2.0 * slope);
+        let (mut y1, mut y2) = (x1 - lag, x2 - lag);
+        x.iter()
+            .map(|&v| {
+                let y = self.a0 * (v + 2.0 * x1 + x2) + self.b1 * y1 + self.b2 * y2;
+                (x2, x1, y2, y1) = (x1, v, y1, y);
+                y
+            })
+            .collect()
+    }
+}
+
+/// `x` (at least 2 samples) with `pad` samples put before it by odd reflection about its
+/// first sample (2 x[0] - x[k]), repeated when `x` is shorter than `pad`; a line
+/// continues unchanged.
+fn reflect_start(x: Vec<f64>, pad: usize) -> Vec<f64> {
+    let mut v = x;
+    let mut added = 0;
+    while added < pad {
+        let k = (pad - added).min(v.len() - 1);
+        let head: Vec<f64> = (1..=k).rev().map(|i| 2.0 * v[0] - v[i]).collect();
+        v = head.into_iter().chain(v).collect();
+        added += k;
+    }
+    v
+}
+
+/// `x` with `pad` reflected samples at each end (see [`reflect_start`]).
+fn reflect_ends(x: &[f64], pad: usize) -> Vec<f64> {
+    let mut v = x.to_vec();
+    for _ in 0..2 {
+        v.reverse();
+        v = reflect_start(v, pad);
+    }
+    v
+}
+
+/// `x`, sampled at `sample_hz`, low-passed by a 2nd-order Butterworth forward and then
+/// backward (4th order, zero phase, the biomechanics convention), -3 dB at `cutoff_hz`
+/// thanks to Winter's correction ([`cutoff_correction`]). The ends are padded by
+/// [`PAD_PERIODS`] cutoff periods of odd reflection, so that a ramp passes unchanged.
+/// Needs 0 < `cutoff_hz` < `sample_hz` / 2 (see [`SpeedFilter`]).
+pub fn filtfilt(x: &[f64], cutoff_hz: f64, sample_hz: f64) -> Vec<f64> {
+    if x.len() < 2 {
+        return x.to_vec();
+    }
+    let f = Biquad::double_pass_butterworth(cutoff_hz, sample_hz);
+    let pad = (PAD_PERIODS * sample_hz / cutoff_hz).ceil() as usize;
+    let mut y = f.pass(&reflect_ends(x, pad));
+    y.reverse();
+    let mut y = f.pass(&y);
+    y.reverse();
+    y[pad..pad + x.len()].to_vec()
+}
+
+/// A low-pass cutoff for the kinematics the initial speeds are differenced from, with
+/// where it was given.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpeedFilter {
+    pub cutoff_hz: f64,
+    /// How messages name the value: `FILE: speed_filter_hz` or `--speed-filter-hz`.
+    pub source: String,
+}
+
+/// Shortest text of a frequency to 3 decimals ("100", "33.333").
+fn hz(v: f64) -> String {
+    let s = format!("{v:.3}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+impl SpeedFilter {
+    /// Checks that the cutoff is a finite number of Hz above 0.
+    pub fn new(cutoff_hz: f64, source: impl Into<String>) -> Result<SpeedFilter, String> {
+        let source = source.into();
+        let fix = format!("give a cutoff in Hz below the Nyquist frequency of the kinematics ({USUAL}), or leave it out for no filtering");
+        if !cutoff_hz.is_finite() {
+            return Err(format!(
+                "{source} {cutoff_hz} is not a finite number; {fix}"
+            ));
+        }
+        if cutoff_hz <= 0.0 {
+            return Err(format!("{source} {cutoff_hz} must be above 0 Hz; {fix}"));
+        }
+        Ok(SpeedFilter { cutoff_hz, source })
+    }
+
+    /// Column `x` of kinematics file `file`, sampled at `sample_hz`, filtered; an error
+    /// when the cutoff is at or above the file's Nyquist frequency.
+    pub fn apply(&self, x: &[f64], sample_hz: f64, file: &str) -> Result<Vec<f64>, String> {
+        self.check(sample_hz, file)?;
+        Ok(filtfilt(x, self.cutoff_hz, sample_hz))
+    }
+
+    /// An error when the cutoff is at or above the Nyquist frequency of `file`.
+    pub fn check(&self, sample_hz: f64, file: &str) -> Result<(), String> {
+        let nyquist = 0.5 * sample_hz;
+        if self.cutoff_hz >= nyquist {
+            return Err(format!(
+                "{} {} is at or above the Nyquist frequency {} Hz of {file} ({} Hz); choose a cutoff below it ({USUAL})",
+                self.source,
+                self.cutoff_hz,
+                hz(nyquist),
+                hz(sample_hz)
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Amplitude and phase (rad, + lead) of `y` at `f_hz`, fitted over whole periods of
+    /// the middle half of the series.
+    fn amplitude_phase(y: &[f64], f_hz: f64, sample_hz: f64) -> (f64, f64) {
+        let per = sample_hz / f_hz;
+        let periods = ((y.len() / 2) as f64 / per).floor();
+        let (start, n) = (y.len() / 4, (periods * per).round() as usize);
+        let (mut s, mut c) = (0.0, 0.0);
+        for (i, v) in y.iter().enumerate().skip(start).take(n) {
+            let arg = 2.0 * PI * f_hz * i as f64 / sample_hz;
+            s += v * arg.sin();
+            c += v * arg.cos();
+        }
+        let (s, c) = (2.0 * s / n as f64, 2.0 * c / n as f64);
+        (s.hypot(c), c.atan2(s))
+    }
+
+    fn sine(f_hz: f64, sample_hz: f64, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| (2.0 * PI * f_hz * i as f64 / sample_hz).sin())
+            .collect()
+    }
+
+    #[test]
+    fn winter_correction_for_two_passes_is_0_802() {
+        assert!((cutoff_correction(2) - 0.802).abs() < 5e-4);
+        assert!((cutoff_correction(1) - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn constant_and_ramp_pass_unchanged_to_the_ends() {
+        for (n, sample_hz, cutoff) in [(500, 100.0, 6.0), (26, 100.0, 12.0), (40, 1000.0, 3.0)] {
+            let constant = vec![-2.5; n];
+            let ramp: Vec<f64> = (0..n).map(|i| 0.3 + 0.017 * i as f64).collect();
+            for x in [constant, ramp] {
+                let y = filtfilt(&x, cutoff, sample_hz);
+                assert_eq!(y.len(), n);
+                let worst = x
+                    .iter()
+                    .zip(&y)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(worst < 1e-9, "n {n}, {cutoff} Hz: off by {worst:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn reflection_continues_a_line_even_past_the_series_length() {
+        let x = [1.0, 1.5, 2.0, 2.5];
+        let v = reflect_ends(&x, 7);
+        assert_eq!(v.len(), 4 + 2 * 7);
+        for (i, y) in v.iter().enumerate() {
+            assert!((y - (1.0 + 0.5 * (i as f64 - 7.0))).abs() < 1e-12, "{v:?}");
+        }
+    }
+
+    #[test]
+    fn slow_curve_is_kept_up_to_the_ends() {
+        let (sample_hz, cutoff) = (100.0, 10.0);
+        let x: Vec<f64> = (0..300)
+            .map(|i| (2.0 * PI * 2.0 * i as f64 / sample_hz + 0.7).sin())
+            .collect();
+        let y = filtfilt(&x, cutoff, sample_hz);
+        let worst = x
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 0.008, "off by {worst}");
+    }
+
+    #[test]
+    fn double_pass_is_minus_3_db_at_the_cutoff_with_zero_phase() {
+        let (sample_hz, cutoff) = (1000.0, 10.0);
+        let y = filtfilt(&sine(cutoff, sample_hz, 20_000), cutoff, sample_hz);
+        let (a, phase) = amplitude_phase(&y, cutoff, sample_hz);
+        let rel = a * SQRT_2 - 1.0;
+        assert!(
+            rel.abs() < 0.02,
+            "amplitude {a} at the cutoff, {rel:+.4} off 1/sqrt(2)"
+        );
+        assert!(phase.abs() < 1e-3, "phase {phase} rad");
+    }
+
+    #[test]
+    fn pass_band_is_kept_and_stop_band_attenuated() {
+        let (sample_hz, cutoff) = (1000.0, 10.0);
+        for (f, ok) in [(cutoff / 5.0, 0.99..=1.01), (cutoff * 5.0, 0.0..=0.02)] {
+            let y = filtfilt(&sine(f, sample_hz, 20_000), cutoff, sample_hz);
+            let (a, _) = amplitude_phase(&y, f, sample_hz);
+            assert!(ok.contains(&a), "{f} Hz: amplitude {a}");
+        }
+    }
+
+    #[test]
+    fn bad_cutoffs_are_refused_with_the_source_and_value() {
+        for v in [f64::NAN, f64::INFINITY] {
+            let e = SpeedFilter::new(v, "x.yaml: speed_filter_hz").unwrap_err();
+            assert!(
+                e.starts_with(&format!("x.yaml: speed_filter_hz {v} is not a finite")),
+                "{e}"
+            );
+        }
+        for v in [0.0, -3.0] {
+            let e = SpeedFilter::new(v, "--speed-filter-hz").unwrap_err();
+            assert!(
+                e.starts_with(&format!("--speed-filter-hz {v} must be above 0 Hz")),
+                "{e}"
+            );
+        }
+        let f = SpeedFilter::new(80.0, "d.yaml: speed_filter_hz").unwrap();
+        assert_eq!(
+            f.check(100.0, "kin.mot").unwrap_err(),
+            "d.yaml: speed_filter_hz 80 is at or above the Nyquist frequency 50 Hz of kin.mot (100 Hz); choose a cutoff below it (6-15 Hz is usual for running and cutting)"
+        );
+        assert!(f.check(200.0, "kin.mot").is_ok());
+    }
+}
