@@ -1,12 +1,15 @@
 //! Recovery on the bundled SYNTHETIC data (issue 4): from a generic start, the fit reaches
 //! J < 9600 and its knee-load peaks are within 15% of the truth's. Long: run with
 //! `cargo test --release --test fit_recovery -- --ignored --nocapture`
-//! (STANCE_RECOVERY_EVALS sets the simulation budget, default 20000; STANCE_RECOVERY_SEED).
+//! (STANCE_RECOVERY_EVALS sets the simulation budget, default 20000; STANCE_RECOVERY_SEED;
+//! STANCE_RECOVERY_METHOD anneal (default) or cmaes).
 
 use stance::cli::fit_cmd::generic_start;
 use stance::cli::simfiles::read_controls;
 use stance::fit::cost::{Layout, Problem};
-use stance::fit::optimize::{AnnealConfig, Method, Minimizer, Objective, Optimizer, Settings};
+use stance::fit::optimize::{
+    AnnealConfig, CmaesConfig, Method, Minimizer, Objective, Optimizer, Settings,
+};
 use stance::trials::{read_dataset, Target};
 use stance_generated::mclean2003::Folded;
 use stance_model::Model;
@@ -71,7 +74,17 @@ fn fit_recovers_the_synthetic_truth() {
     let mut settings = Settings::new(lo, hi, generic_start(&layout), seed);
     settings.stop.max_evaluations = evals;
     settings.stop.stall_evaluations = 3_000;
-    let mut opt = Optimizer::new(settings, Method::Anneal(AnnealConfig::quick())).unwrap();
+    let method = match std::env::var("STANCE_RECOVERY_METHOD").as_deref() {
+        Ok("cmaes") => Method::Cmaes(CmaesConfig::default()),
+        Ok("anneal") | Err(_) => Method::Anneal(AnnealConfig::quick()),
+        Ok(other) => panic!("STANCE_RECOVERY_METHOD {other}: use anneal or cmaes"),
+    };
+    let name = format!("{method:?}")
+        .split('(')
+        .next()
+        .unwrap_or("")
+        .to_string();
+    let mut opt = Optimizer::new(settings, method).unwrap();
     let start = std::time::Instant::now();
     let outcome = opt.run(&Costs(&problem), None, |_| {}).unwrap();
     let seconds = start.elapsed().as_secs_f64();
@@ -91,7 +104,7 @@ fn fit_recovers_the_synthetic_truth() {
         .unwrap();
     let truth_j = problem.cost(&mut sim, &truth, &mut Trajectory::default());
     let (pf, pt) = (peaks(&fit_t), peaks(&truth_t));
-    println!("seed {seed}: J = {:.1} after {} simulations in {seconds:.0} s ({:.0}/s); truth J = {truth_j:.1}", outcome.best_f, outcome.evaluations, outcome.evaluations as f64 / seconds);
+    println!("{name} seed {seed}: J = {:.1} after {} simulations in {seconds:.0} s ({:.0}/s); truth J = {truth_j:.1}", outcome.best_f, outcome.evaluations, outcome.evaluations as f64 / seconds);
     println!("peaks fit  [anterior N, valgus N m, internal N m] = {pf:.1?}\npeaks truth                                    = {pt:.1?}");
     assert!(outcome.best_f < 9600.0, "J = {}", outcome.best_f);
     for k in 0..3 {

@@ -127,15 +127,10 @@ fn filtering_changes_only_the_initial_speeds_and_does_not_widen_their_spread() {
 }
 
 /// Each trial's true initial speeds (model order; rad/s, m/s) from the data set's
-/// truth.yaml (without its `variability` line, which is not YAML).
+/// truth.yaml.
 fn true_speeds() -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(root().join("data/synthetic_sidestep/truth.yaml")).unwrap();
-    let yaml: String = text
-        .lines()
-        .filter(|l| !l.starts_with("variability:"))
-        .map(|l| format!("{l}\n"))
-        .collect();
-    let v: serde_yaml::Value = serde_yaml::from_str(&yaml).unwrap();
+    let v: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
     let m = model();
     let names = v["coordinates"].as_sequence().unwrap();
     let index: Vec<usize> = names

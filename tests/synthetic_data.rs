@@ -54,3 +54,24 @@ fn synthetic_data_looks_like_a_sidestep() {
         "medio-lateral impulse {ml_impulse} N s must push towards the cut (-x, left)"
     );
 }
+
+/// Regression: truth.yaml carried the variability as Rust debug text, which no YAML
+/// reader accepts. The whole file must parse, with the variability the generator used.
+#[test]
+fn truth_yaml_is_yaml_with_the_generators_variability() {
+    use stance::cli::synth_cmd::VARIABILITY;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/synthetic_sidestep/truth.yaml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let v: serde_yaml::Value =
+        serde_yaml::from_str(&text).unwrap_or_else(|e| panic!("{}: not YAML: {e}", path.display()));
+    let written: serde_yaml::Value = serde_yaml::from_str(&VARIABILITY.yaml()).unwrap();
+    assert_eq!(v["variability"], written);
+    let field = |name: &str| v["variability"][name].as_f64().unwrap();
+    assert_eq!(field("angle_deg"), VARIABILITY.angle_deg);
+    assert_eq!(
+        field("angular_speed_deg_s"),
+        VARIABILITY.angular_speed_deg_s
+    );
+    assert_eq!(field("noise_force_n"), VARIABILITY.noise_force_n);
+    assert_eq!(v["trials"].as_sequence().map(Vec::len), Some(10));
+}

@@ -1,7 +1,7 @@
 # SYNTHETIC data made by `stance synth --seed 2003 --trials 10`: the truth behind it.
 # Controls and wobbling values: data/sidestep/controls.yaml (copied below).
 seed: 2003
-variability: Variability { angle_deg: 2.0, angular_speed_deg_s: 20.0, linear_speed_m_s: 0.1, noise_angle_deg: 0.3, noise_length_m: 0.001, noise_force_n: 5.0 }
+variability: {angle_deg: 2, angular_speed_deg_s: 20, linear_speed_m_s: 0.1, noise_angle_deg: 0.3, noise_length_m: 0.001, noise_force_n: 5}
 trials:
   - name: trial01
     q0_deg_m: [0.000000, 0.000000, 0.745847, -13.422715, 6.068904, -4.219497, 52.446452, -13.912811, 6.037629, -19.620877, -11.039597, 21.379341, 0.000000, 0.000000, 0.000000, 0.000000, 0.000000, 0.000000]

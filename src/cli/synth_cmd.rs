@@ -32,6 +32,21 @@ pub struct Variability {
     pub noise_force_n: f64,
 }
 
+impl Variability {
+    /// A one-line YAML mapping of the fields, units in the names.
+    pub fn yaml(&self) -> String {
+        format!(
+            "{{angle_deg: {}, angular_speed_deg_s: {}, linear_speed_m_s: {}, noise_angle_deg: {}, noise_length_m: {}, noise_force_n: {}}}",
+            self.angle_deg,
+            self.angular_speed_deg_s,
+            self.linear_speed_m_s,
+            self.noise_angle_deg,
+            self.noise_length_m,
+            self.noise_force_n
+        )
+    }
+}
+
 pub const VARIABILITY: Variability = Variability {
     angle_deg: 2.0,
     angular_speed_deg_s: 20.0,
@@ -77,7 +92,7 @@ pub fn run(out: &Path, trials: usize, seed: u64) -> Result<(), String> {
     let v = VARIABILITY;
     let mut sim = Simulator::new(&model, &Folded);
     let mut traj = Trajectory::default();
-    let mut truth = format!("# SYNTHETIC data made by `stance synth --seed {seed} --trials {trials}`: the truth behind it.\n# Controls and wobbling values: data/sidestep/controls.yaml (copied below).\nseed: {seed}\nvariability: {v:?}\ntrials:\n");
+    let mut truth = format!("# SYNTHETIC data made by `stance synth --seed {seed} --trials {trials}`: the truth behind it.\n# Controls and wobbling values: data/sidestep/controls.yaml (copied below).\nseed: {seed}\nvariability: {}\ntrials:\n", v.yaml());
     let mut dataset = format!("# SYNTHETIC sidestep data set made by stance (not measured). See README.md.\ndescription: SYNTHETIC 45-degree sidestep, right support foot, {trials} trials made by stance synth (seed {seed})\nsynthetic: true\nmapping: ../mappings/opensim_right.yaml\ntrials:\n");
     for k in 0..trials {
         let (mut q0, mut u0) = (heel.q.clone(), heel.u.clone());
