@@ -61,7 +61,6 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Time generated against generic dynamics on this machine (per call) and print the ratios.
     /// Scale a model to a new subject's body mass and height (law: model/src/scale.rs).
     Scale {
         model: PathBuf,
@@ -201,6 +200,8 @@ enum Command {
         #[arg(required = true)]
         shards: Vec<PathBuf>,
     },
+    /// Time generated against generic dynamics on this machine (per call), the right-hand
+    /// side and whole simulations (both integrators), and print the ratios.
     Bench {
         /// Seconds to spend per measurement.
         #[arg(long, default_value_t = 0.5)]

@@ -28,7 +28,95 @@ fn peaks(t: &Trajectory) -> [f64; 3] {
     [col(1, 1.0), col(4, -1.0), col(5, 1.0)]
 }
 
-struct Costs<'p, 'a>(&'p Problem<'a, Folded>);
+/// Per output sample with a loaded foot (vertical GRF above 50 N): centre of pressure
+/// (x, y, m) and free moment (N m), world frame.
+fn cop(model: &Model, t: &Trajectory) -> Vec<Option<[f64; 3]>> {
+    use stance_runtime::contact::centre_of_pressure;
+    use stance_runtime::Dynamics;
+    let (nq, nc) = (model.nq(), model.contact_points.len());
+    let mut ws = Folded.workspace();
+    let (mut pos, mut vel) = (vec![0.0; 3 * nc], vec![0.0; 3 * nc]);
+    let points: Vec<usize> = (0..nc).collect();
+    (0..t.len())
+        .map(|s| {
+            let q = &t.q[nq * s..nq * (s + 1)];
+            let u = &t.u[nq * s..nq * (s + 1)];
+            Folded.contact_points(&mut ws, q, u, &mut pos, &mut vel);
+            let f = &t.contact_force[3 * nc * s..3 * nc * (s + 1)];
+            centre_of_pressure(&pos, f, &points)
+                .filter(|c| c.force[2] > 50.0)
+                .map(|c| [c.point[0], c.point[1], c.free_moment])
+        })
+        .collect()
+}
+
+/// Root mean square differences of two trajectories: knee loads (6 columns) and, where
+/// both feet are loaded, centre of pressure x, y (mm) and free moment (N m).
+fn differences(model: &Model, a: &Trajectory, b: &Trajectory) -> ([f64; 6], [f64; 3]) {
+    let n = a.len().min(b.len());
+    let knee = std::array::from_fn(|k| {
+        ((0..n)
+            .map(|s| (a.knee[6 * s + k] - b.knee[6 * s + k]).powi(2))
+            .sum::<f64>()
+            / n as f64)
+            .sqrt()
+    });
+    let (ca, cb) = (cop(model, a), cop(model, b));
+    let pairs: Vec<([f64; 3], [f64; 3])> = ca
+        .iter()
+        .zip(&cb)
+        .filter_map(|(x, y)| Some(((*x)?, (*y)?)))
+        .collect();
+    let cop = std::array::from_fn(|k| {
+        let scale = if k < 2 { 1e3 } else { 1.0 };
+        scale
+            * (pairs
+                .iter()
+                .map(|(x, y)| (x[k] - y[k]).powi(2))
+                .sum::<f64>()
+                / pairs.len().max(1) as f64)
+                .sqrt()
+    });
+    (knee, cop)
+}
+
+/// Each synthetic trial's true heel-strike state (model order, rad and m) from truth.yaml.
+fn true_initial_states(model: &Model) -> Vec<(Vec<f64>, Vec<f64>)> {
+    use stance_model::AxisKind;
+    let path = Path::new(ROOT).join("data/synthetic_sidestep/truth.yaml");
+    let v: serde_yaml::Value =
+        serde_yaml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let index: Vec<usize> = v["coordinates"]
+        .as_sequence()
+        .unwrap()
+        .iter()
+        .map(|n| model.coordinate_index(n.as_str().unwrap()).unwrap())
+        .collect();
+    let read = |t: &serde_yaml::Value, key: &str| {
+        let mut x = vec![0.0; model.nq()];
+        for (value, &i) in t[key].as_sequence().unwrap().iter().zip(&index) {
+            let value = value.as_f64().unwrap();
+            x[i] = match model.coordinates[i].kind {
+                AxisKind::Revolute => value.to_radians(),
+                AxisKind::Prismatic => value,
+            };
+        }
+        x
+    };
+    v["trials"]
+        .as_sequence()
+        .unwrap()
+        .iter()
+        .map(|t| (read(t, "q0_deg_m"), read(t, "u0_deg_m_per_s")))
+        .collect()
+}
+
+/// The fit's cost, plus (experiment: STANCE_RECOVERY_COP_SD_MM) a centre-of-pressure term
+/// against the truth's COP with that SD.
+struct Costs<'p, 'a>(
+    &'p Problem<'a, Folded>,
+    Option<(f64, Vec<Option<[f64; 3]>>)>,
+);
 
 impl Objective for Costs<'_, '_> {
     fn evaluate(&self, batch: &[Vec<f64>], out: &mut [f64]) {
@@ -38,7 +126,23 @@ impl Objective for Costs<'_, '_> {
             .par_iter()
             .map_init(
                 || (Simulator::new(p.model, p.dynamics), Trajectory::default()),
-                |(s, t), x| p.cost(s, x, t),
+                |(s, t), x| {
+                    let j = p.cost(s, x, t);
+                    match &self.1 {
+                        Some((sd, truth)) if j < 1e11 => {
+                            let c = cop(p.model, t);
+                            j + c
+                                .iter()
+                                .zip(truth)
+                                .filter_map(|(a, b)| Some(((*a)?, (*b)?)))
+                                .map(|(a, b)| {
+                                    ((a[0] - b[0]) / sd).powi(2) + ((a[1] - b[1]) / sd).powi(2)
+                                })
+                                .sum::<f64>()
+                        }
+                        _ => j,
+                    }
+                },
             )
             .collect();
         out.copy_from_slice(&v);
@@ -85,8 +189,16 @@ fn fit_recovers_the_synthetic_truth() {
         .unwrap_or("")
         .to_string();
     let mut opt = Optimizer::new(settings, method).unwrap();
+    let cop_term = std::env::var("STANCE_RECOVERY_COP_SD_MM").ok().map(|v| {
+        let mut sim = Simulator::new(&model, &Folded);
+        let mut t = Trajectory::default();
+        problem
+            .simulate(&mut sim, &truth, &problem.q0, &problem.u0, &mut t)
+            .unwrap();
+        (v.parse::<f64>().unwrap() * 1e-3, cop(&model, &t))
+    });
     let start = std::time::Instant::now();
-    let outcome = opt.run(&Costs(&problem), None, |_| {}).unwrap();
+    let outcome = opt.run(&Costs(&problem, cop_term), None, |_| {}).unwrap();
     let seconds = start.elapsed().as_secs_f64();
     let mut sim = Simulator::new(&model, &Folded);
     let (mut fit_t, mut truth_t) = (Trajectory::default(), Trajectory::default());
@@ -103,10 +215,37 @@ fn fit_recovers_the_synthetic_truth() {
         .simulate(&mut sim, &truth, &problem.q0, &problem.u0, &mut truth_t)
         .unwrap();
     let truth_j = problem.cost(&mut sim, &truth, &mut Trajectory::default());
+    let fit_j = problem.cost(&mut sim, &outcome.best_x, &mut Trajectory::default());
+    println!("J of the 12 measured variables alone = {fit_j:.1}");
     let (pf, pt) = (peaks(&fit_t), peaks(&truth_t));
     println!("{name} seed {seed}: J = {:.1} after {} simulations in {seconds:.0} s ({:.0}/s); truth J = {truth_j:.1}", outcome.best_f, outcome.evaluations, outcome.evaluations as f64 / seconds);
     println!("peaks fit  [anterior N, valgus N m, internal N m] = {pf:.1?}\npeaks truth                                    = {pt:.1?}");
-    assert!(outcome.best_f < 9600.0, "J = {}", outcome.best_f);
+    // The truth behind each trial, from its own true heel strike: how much the peaks vary
+    // between trials, for scale.
+    let per_trial: Vec<[f64; 3]> = true_initial_states(&model)
+        .iter()
+        .map(|(q, u)| {
+            let mut t = Trajectory::default();
+            problem.simulate(&mut sim, &truth, q, u, &mut t).unwrap();
+            peaks(&t)
+        })
+        .collect();
+    let n = per_trial.len() as f64;
+    let mean: [f64; 3] = std::array::from_fn(|k| per_trial.iter().map(|p| p[k]).sum::<f64>() / n);
+    let sd: [f64; 3] = std::array::from_fn(|k| {
+        (per_trial
+            .iter()
+            .map(|p| (p[k] - mean[k]).powi(2))
+            .sum::<f64>()
+            / (n - 1.0))
+            .sqrt()
+    });
+    println!("peaks truth per trial, mean (SD)            = {mean:.1?} ({sd:.1?})");
+    let (knee_rms, cop_rms) = differences(&model, &fit_t, &truth_t);
+    println!("RMS fit - truth: knee loads [fx, fy (drawer), fz N; mx, my (varus), mz (internal) N m] = {knee_rms:.1?}");
+    println!("RMS fit - truth: centre of pressure x, y (mm), free moment (N m) = {cop_rms:.1?}");
+    println!("best x = {:?}", outcome.best_x);
+    assert!(fit_j < 9600.0, "J = {fit_j}");
     for k in 0..3 {
         assert!(
             (pf[k] - pt[k]).abs() <= 0.15 * pt[k].abs(),

@@ -526,6 +526,7 @@ pub fn generate(model: &Model) -> Generated {
     let param = functions(model, Variant::Param, &mut report);
     let table = info_table(model);
     let trig = trig_table(model);
+    let folded_parameters = model.parameters().into_iter().map(literal);
     let segment_names = model.segments.iter().map(|s| s.name.as_str());
     let contact_names = model.contact_points.iter().map(|c| c.name.as_str());
     let name = &model.name;
@@ -550,6 +551,8 @@ pub fn generate(model: &Model) -> Generated {
             pub const NFRAME: usize = #nfr;
             /// Entries of the parameter vector of the `Param` variant (`Model::parameters`).
             pub const NPARAM: usize = #nparam;
+            /// The parameters folded into `Folded`: the model file's at generation.
+            pub const FOLDED_PARAMETERS: [f64; NPARAM] = [#(#folded_parameters),*];
             pub const SIZES: stance_model::Sizes = stance_model::Sizes { nq: NQ, nsegment: NSEGMENT, nlink: NLINK, nmuscle: NMUSCLE, ncontact: NCONTACT, nframe: NFRAME };
             /// Segment names, in segment order.
             pub const SEGMENTS: [&str; NSEGMENT] = [#(#segment_names),*];
