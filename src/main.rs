@@ -101,6 +101,10 @@ enum Command {
         /// Stop when the best J has not fallen 1% within this many simulations.
         #[arg(long, default_value_t = 3_000)]
         stall: u64,
+        /// CMA-ES offspring per generation (default 4 + 3 ln 61 = 16); larger explores more
+        /// widely on this multimodal cost.
+        #[arg(long)]
+        population: Option<usize>,
         #[arg(long)]
         out: Option<PathBuf>,
         /// Continue from OUT/checkpoint.json.
@@ -254,6 +258,7 @@ fn main() -> ExitCode {
             seed,
             max_evaluations,
             stall,
+            population,
             out,
             resume,
             checkpoint_every,
@@ -273,6 +278,7 @@ fn main() -> ExitCode {
                 checkpoint_every,
                 quiet,
                 speed_filter_hz,
+                population,
             };
             stance::cli::fit_cmd::run(&opts).map(|_| ())
         }
@@ -308,6 +314,7 @@ fn main() -> ExitCode {
                 checkpoint_every: 500,
                 quiet: false,
                 speed_filter_hz: None,
+                population: None,
             };
             stance::cli::fit_cmd::run(&opts)
                 .and_then(|fit| {

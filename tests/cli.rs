@@ -185,3 +185,26 @@ fn scale_writes_a_valid_model_of_the_new_subject() {
     ]);
     assert!(!o.status.success() && stderr(&o).contains("mass"));
 }
+
+/// `--population` sizes CMA-ES generations only: too small or with annealing it is refused
+/// before any simulation, and nothing is written.
+#[test]
+fn fit_refuses_a_population_it_cannot_use() {
+    for (args, says) in [
+        (vec!["--method", "cmaes", "--population", "2"], "at least 4"),
+        (
+            vec!["--method", "anneal", "--population", "20"],
+            "is for --method cmaes",
+        ),
+    ] {
+        let out = temp_dir("fit_population");
+        let mut all = vec!["fit", "--max-evaluations", "10", "--quiet", "--out"];
+        let out_text = out.display().to_string();
+        all.push(&out_text);
+        all.extend(args);
+        let o = stance(&all);
+        assert!(!o.status.success(), "{all:?} succeeded");
+        assert!(stderr(&o).contains(says), "{all:?}: {}", stderr(&o));
+        assert!(!out.join("fit.json").exists(), "{all:?} wrote a result");
+    }
+}

@@ -37,6 +37,8 @@ pub struct FitOptions {
     pub quiet: bool,
     /// `--speed-filter-hz`: overrides the data set's `speed_filter_hz`.
     pub speed_filter_hz: Option<f64>,
+    /// `--population`: CMA-ES offspring per generation (None: 4 + 3 ln n).
+    pub population: Option<usize>,
 }
 
 /// The `--speed-filter-hz` flag of fit, validate and montecarlo, checked.
@@ -78,11 +80,20 @@ impl<D: Dynamics> Objective for SimObjective<'_, '_, D> {
     }
 }
 
-fn method(name: &str) -> Result<Method, String> {
-    match name {
-        "anneal" => Ok(Method::Anneal(AnnealConfig::quick())),
-        "cmaes" => Ok(Method::Cmaes(CmaesConfig::default())),
-        other => Err(format!("unknown method '{other}': use anneal or cmaes")),
+fn method(name: &str, population: Option<usize>) -> Result<Method, String> {
+    match (name, population) {
+        ("anneal", None) => Ok(Method::Anneal(AnnealConfig::quick())),
+        ("anneal", Some(_)) => {
+            Err("--population is for --method cmaes (annealing moves one point at a time)".into())
+        }
+        ("cmaes", Some(p)) if p < 4 => Err(format!(
+            "--population {p}: CMA-ES needs at least 4 offspring per generation"
+        )),
+        ("cmaes", lambda) => Ok(Method::Cmaes(CmaesConfig {
+            lambda,
+            ..CmaesConfig::default()
+        })),
+        (other, _) => Err(format!("unknown method '{other}': use anneal or cmaes")),
     }
 }
 
@@ -159,7 +170,7 @@ fn fit_with<D: Dynamics>(
         let mut settings = Settings::new(lower, upper, generic_start(&layout), opts.seed);
         settings.stop.max_evaluations = opts.max_evaluations;
         settings.stop.stall_evaluations = opts.stall_evaluations;
-        Optimizer::new(settings, method(&opts.method)?)?
+        Optimizer::new(settings, method(&opts.method, opts.population)?)?
     };
     let label = if dataset.synthetic {
         "SYNTHETIC data"
