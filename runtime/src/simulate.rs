@@ -70,8 +70,9 @@ pub enum Method {
     /// Explicit Dormand-Prince 5(4) ([`crate::integrate`]).
     DormandPrince,
     /// Linearly implicit Rosenbrock-W ROS34PW2 ([`crate::rosenbrock`]) with the
-    /// structured approximate Jacobian of [`crate::stiff`]. The default: about 1.75x
-    /// faster than Dormand-Prince at matched accuracy on the sidestep (20 vs 36 ms).
+    /// structured approximate Jacobian of [`crate::stiff`]. The default: about 2x faster
+    /// than Dormand-Prince at matched accuracy on the bundled sidestep (16.9 vs 35.1 ms
+    /// with the runtime-parameter code in `tests/stiff_methods.rs`; 11-14 ms folded).
     #[default]
     RosenbrockW,
 }
