@@ -158,6 +158,158 @@ const FAC_NON_FINITE: f64 = 0.25;
 /// (safe: the error of the stretched step is what gets estimated).
 const LAND_STRETCH: f64 = 1.01;
 
+/// DOPRI5's controller: error exponents for the embedded order 4.
+const DOPRI5_CONTROL: Control = Control {
+    accept_exponent: 0.2 - 0.75 * BETA,
+    reject_exponent: 0.2 - 0.75 * BETA,
+    beta: BETA,
+    safety: SAFETY,
+    fac_min: FAC_MIN,
+    fac_max: FAC_MAX,
+};
+
+/// Constants of a PI step-size controller with Lund stabilisation.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Control {
+    /// Exponent of the error after an accepted step (1/(q+1) - 0.75 beta for embedded order q).
+    pub accept_exponent: f64,
+    /// Exponent of the error after a rejected step.
+    pub reject_exponent: f64,
+    /// Exponent of the previous accepted error.
+    pub beta: f64,
+    pub safety: f64,
+    /// Largest shrink and growth of the step per attempt.
+    pub fac_min: f64,
+    pub fac_max: f64,
+}
+
+/// The step-size and output-landing logic that both integrators share: which time to land
+/// on next, how long the next attempt is, and the next step after an accepted or rejected
+/// attempt.
+pub(crate) struct StepControl<'a> {
+    control: Control,
+    tol: &'a Tolerances,
+    t0: f64,
+    t1: f64,
+    out_every: Option<f64>,
+    /// Index of the next output time on the grid.
+    next_output: usize,
+    err_old: f64,
+    last_rejected: bool,
+    last_non_finite: Option<usize>,
+    attempts: usize,
+}
+
+impl<'a> StepControl<'a> {
+    pub(crate) fn new(
+        control: Control,
+        tol: &'a Tolerances,
+        t0: f64,
+        t1: f64,
+        out_every: Option<f64>,
+    ) -> StepControl<'a> {
+        StepControl {
+            control,
+            tol,
+            t0,
+            t1,
+            out_every,
+            next_output: 1,
+            err_old: 1e-4,
+            last_rejected: false,
+            last_non_finite: None,
+            attempts: 0,
+        }
+    }
+
+    /// The time to land on next: an output time or t1.
+    pub(crate) fn target(&self) -> f64 {
+        match self.out_every {
+            Some(dt) => {
+                let grid = self.t0 + self.next_output as f64 * dt;
+                if grid < self.t1 - 1e-9 * dt {
+                    grid
+                } else {
+                    self.t1
+                }
+            }
+            None => self.t1,
+        }
+    }
+
+    /// The target has been reached: move on to the next output time.
+    pub(crate) fn target_reached(&mut self) {
+        self.next_output += 1;
+    }
+
+    /// Counts an attempt from `t` with step size `h` towards `target`: (step length,
+    /// whether it lands on the target), or the step limit error.
+    pub(crate) fn attempt(
+        &mut self,
+        t: f64,
+        h: f64,
+        target: f64,
+    ) -> Result<(f64, bool), IntegrationError> {
+        if self.attempts >= self.tol.max_steps {
+            return Err(IntegrationError::StepLimit {
+                t,
+                steps: self.attempts,
+            });
+        }
+        self.attempts += 1;
+        // (The second test catches steps below the resolution of t.)
+        let landing = t + LAND_STRETCH * h >= target || t + h >= target;
+        Ok((if landing { target - t } else { h }, landing))
+    }
+
+    /// The step after an accepted attempt of length `step` (planned `h`) with error `err`.
+    pub(crate) fn accepted(&mut self, err: f64, step: f64, h: f64, landing: bool) -> f64 {
+        let c = &self.control;
+        let fac = (err.powf(c.accept_exponent) / self.err_old.powf(c.beta) / c.safety)
+            .clamp(1.0 / c.fac_max, 1.0 / c.fac_min);
+        let mut h_new = step / fac;
+        if self.last_rejected {
+            h_new = h_new.min(step);
+        }
+        // A step shortened to land on a target says little about the step the solution
+        // allows: keep the longer of the two.
+        if landing && step < h {
+            h_new = h_new.max(h);
+        }
+        self.err_old = err.max(1e-4);
+        self.last_rejected = false;
+        self.last_non_finite = None;
+        h_new.min(self.tol.h_max)
+    }
+
+    /// The step after a rejected attempt of length `step` from `t` with error `err`
+    /// (infinite, with the index, when the attempt produced non-finite numbers), or the
+    /// failure when the step would underflow.
+    pub(crate) fn rejected(
+        &mut self,
+        t: f64,
+        err: f64,
+        non_finite: Option<usize>,
+        step: f64,
+    ) -> Result<f64, IntegrationError> {
+        let c = &self.control;
+        self.last_rejected = true;
+        let h_new = if non_finite.is_some() || !err.is_finite() {
+            self.last_non_finite = non_finite.or(self.last_non_finite);
+            step * FAC_NON_FINITE
+        } else {
+            step / (err.powf(c.reject_exponent) / c.safety).min(1.0 / c.fac_min)
+        };
+        if h_new < self.tol.h_min || t + h_new == t || h_new < f64::MIN_POSITIVE {
+            return Err(match self.last_non_finite {
+                Some(index) => IntegrationError::NonFinite { t, index },
+                None => IntegrationError::StepSizeUnderflow { t, h: h_new },
+            });
+        }
+        Ok(h_new)
+    }
+}
+
 /// Dormand-Prince 5(4) integrator for states of one length, with its stage buffers.
 #[derive(Debug, Clone)]
 pub struct Integrator {
@@ -182,7 +334,31 @@ pub(crate) fn error_norm(
     (sum / a.len().max(1) as f64).sqrt()
 }
 
-fn first_non_finite(v: &[f64]) -> Option<usize> {
+/// The misuse panics that both integrators document.
+pub(crate) fn check_arguments(
+    n: usize,
+    y: &[f64],
+    t0: f64,
+    t1: f64,
+    tol: &Tolerances,
+    out_every: Option<f64>,
+) {
+    assert_eq!(y.len(), n, "state length differs from the integrator's");
+    assert!(
+        t0.is_finite() && t1.is_finite() && t1 >= t0,
+        "need t0 <= t1"
+    );
+    assert!(
+        tol.rel >= 0.0 && tol.abs >= 0.0 && tol.rel + tol.abs > 0.0,
+        "tolerances must be non-negative and not both zero"
+    );
+    assert!(tol.h_min >= 0.0 && tol.h_max > 0.0 && tol.h_min <= tol.h_max);
+    if let Some(dt) = out_every {
+        assert!(dt.is_finite() && dt > 0.0, "out_every must be positive");
+    }
+}
+
+pub(crate) fn first_non_finite(v: &[f64]) -> Option<usize> {
     v.iter().position(|x| !x.is_finite())
 }
 
@@ -235,23 +411,7 @@ impl Integrator {
         F: FnMut(f64, &[f64], &mut [f64]),
         O: FnMut(f64, &[f64]),
     {
-        assert_eq!(
-            y.len(),
-            self.n,
-            "state length differs from the integrator's"
-        );
-        assert!(
-            t0.is_finite() && t1.is_finite() && t1 >= t0,
-            "need t0 <= t1"
-        );
-        assert!(
-            tol.rel >= 0.0 && tol.abs >= 0.0 && tol.rel + tol.abs > 0.0,
-            "tolerances must be non-negative and not both zero"
-        );
-        assert!(tol.h_min >= 0.0 && tol.h_max > 0.0 && tol.h_min <= tol.h_max);
-        if let Some(dt) = out_every {
-            assert!(dt.is_finite() && dt > 0.0, "out_every must be positive");
-        }
+        check_arguments(self.n, y, t0, t1, tol, out_every);
         let mut stats = Stats::default();
         if let Some(index) = first_non_finite(y) {
             return Err(IntegrationError::NonFinite { t: t0, index });
@@ -280,33 +440,11 @@ impl Integrator {
         .clamp(tol.h_min, tol.h_max);
 
         let mut t = t0;
-        let mut next_output = 1usize;
-        let mut fac_old = 1e-4f64;
-        let mut last_rejected = false;
-        let mut attempts = 0usize;
-        let mut last_non_finite: Option<usize> = None;
-
+        let mut control = StepControl::new(DOPRI5_CONTROL, tol, t0, t1, out_every);
         while t < t1 {
-            // The time to land on next: an output time or t1.
-            let target = match out_every {
-                Some(dt) => {
-                    let grid = t0 + next_output as f64 * dt;
-                    if grid < t1 - 1e-9 * dt {
-                        grid
-                    } else {
-                        t1
-                    }
-                }
-                None => t1,
-            };
+            let target = control.target();
             while t < target {
-                if attempts >= tol.max_steps {
-                    return Err(IntegrationError::StepLimit { t, steps: attempts });
-                }
-                attempts += 1;
-                // (The second test catches steps below the resolution of t.)
-                let landing = t + LAND_STRETCH * h >= target || t + h >= target;
-                let step = if landing { target - t } else { h };
+                let (step, landing) = control.attempt(t, h, target)?;
 
                 for i in 0..stage.len() {
                     stage[i] = y[i] + step * A21 * k1[i];
@@ -355,23 +493,7 @@ impl Integrator {
                 };
 
                 if err <= 1.0 {
-                    // Accepted: PI control of the next step.
-                    let fac11 = err.powf(0.2 - 0.75 * BETA);
-                    let fac =
-                        (fac11 / fac_old.powf(BETA) / SAFETY).clamp(1.0 / FAC_MAX, 1.0 / FAC_MIN);
-                    let mut h_new = step / fac;
-                    if last_rejected {
-                        h_new = h_new.min(step);
-                    }
-                    // A step shortened to land on a target says little about the
-                    // step the solution allows: keep the longer of the two.
-                    if landing && step < h {
-                        h_new = h_new.max(h);
-                    }
-                    fac_old = err.max(1e-4);
-                    last_rejected = false;
-                    last_non_finite = None;
-                    h = h_new.min(tol.h_max);
+                    h = control.accepted(err, step, h, landing);
                     t = t_new;
                     y.copy_from_slice(y_new);
                     std::mem::swap(k1, k7);
@@ -381,24 +503,10 @@ impl Integrator {
                     }
                 } else {
                     stats.rejected += 1;
-                    last_rejected = true;
-                    let h_new = if non_finite.is_some() || !err.is_finite() {
-                        last_non_finite = non_finite.or(last_non_finite);
-                        step * FAC_NON_FINITE
-                    } else {
-                        let fac11 = err.powf(0.2 - 0.75 * BETA);
-                        step / (fac11 / SAFETY).min(1.0 / FAC_MIN)
-                    };
-                    if h_new < tol.h_min || t + h_new == t || h_new < f64::MIN_POSITIVE {
-                        return Err(match last_non_finite {
-                            Some(index) => IntegrationError::NonFinite { t, index },
-                            None => IntegrationError::StepSizeUnderflow { t, h: h_new },
-                        });
-                    }
-                    h = h_new;
+                    h = control.rejected(t, err, non_finite, step)?;
                 }
             }
-            next_output += 1;
+            control.target_reached();
         }
         Ok(stats)
     }

@@ -35,7 +35,10 @@
 //! first stage of the next step), so four per accepted step and three per rejected one.
 //! [`Rosenbrock::integrate`] does not touch the heap.
 
-use crate::integrate::{error_norm, initial_step, IntegrationError, Stats, Tolerances};
+use crate::integrate::{
+    check_arguments, error_norm, first_non_finite, initial_step, Control, IntegrationError, Stats,
+    StepControl, Tolerances,
+};
 
 /// Linear solves with the W-matrix `1/(h gamma) I - J` for the caller's approximation
 /// `J` of the Jacobian of the right-hand side.
@@ -203,8 +206,15 @@ const FAC_MAX: f64 = 6.0;
 const EXPONENT: f64 = 1.0 / 3.0;
 /// PI (Lund) stabilisation exponent, scaled from DOPRI5's 0.04 at exponent 1/5.
 const BETA: f64 = 0.04 * 5.0 / 3.0;
-const FAC_NON_FINITE: f64 = 0.25;
-const LAND_STRETCH: f64 = 1.01;
+
+const ROS34PW2_CONTROL: Control = Control {
+    accept_exponent: EXPONENT - 0.75 * BETA,
+    reject_exponent: EXPONENT,
+    beta: BETA,
+    safety: SAFETY,
+    fac_min: FAC_MIN,
+    fac_max: FAC_MAX,
+};
 
 /// ROS34PW2 integrator for states of one length, with its stage buffers.
 #[derive(Debug, Clone)]
@@ -218,10 +228,6 @@ pub struct Rosenbrock {
     stage: Vec<f64>,
     y_new: Vec<f64>,
     prepares: usize,
-}
-
-fn first_non_finite(v: &[f64]) -> Option<usize> {
-    v.iter().position(|x| !x.is_finite())
 }
 
 impl Rosenbrock {
@@ -360,23 +366,7 @@ impl Rosenbrock {
         W: WSolver,
         O: FnMut(f64, &[f64]),
     {
-        assert_eq!(
-            y.len(),
-            self.n,
-            "state length differs from the integrator's"
-        );
-        assert!(
-            t0.is_finite() && t1.is_finite() && t1 >= t0,
-            "need t0 <= t1"
-        );
-        assert!(
-            tol.rel >= 0.0 && tol.abs >= 0.0 && tol.rel + tol.abs > 0.0,
-            "tolerances must be non-negative and not both zero"
-        );
-        assert!(tol.h_min >= 0.0 && tol.h_max > 0.0 && tol.h_min <= tol.h_max);
-        if let Some(dt) = out_every {
-            assert!(dt.is_finite() && dt > 0.0, "out_every must be positive");
-        }
+        check_arguments(self.n, y, t0, t1, tol, out_every);
         self.prepares = 0;
         let mut stats = Stats::default();
         if let Some(index) = first_non_finite(y) {
@@ -405,31 +395,11 @@ impl Rosenbrock {
         .clamp(tol.h_min, tol.h_max);
 
         let mut t = t0;
-        let mut next_output = 1usize;
-        let mut err_old = 1e-4f64;
-        let mut last_rejected = false;
-        let mut attempts = 0usize;
-        let mut last_non_finite: Option<usize> = None;
-
+        let mut control = StepControl::new(ROS34PW2_CONTROL, tol, t0, t1, out_every);
         while t < t1 {
-            let target = match out_every {
-                Some(dt) => {
-                    let grid = t0 + next_output as f64 * dt;
-                    if grid < t1 - 1e-9 * dt {
-                        grid
-                    } else {
-                        t1
-                    }
-                }
-                None => t1,
-            };
+            let target = control.target();
             while t < target {
-                if attempts >= tol.max_steps {
-                    return Err(IntegrationError::StepLimit { t, steps: attempts });
-                }
-                attempts += 1;
-                let landing = t + LAND_STRETCH * h >= target || t + h >= target;
-                let step = if landing { target - t } else { h };
+                let (step, landing) = control.attempt(t, h, target)?;
                 let t_new = if landing { target } else { t + step };
 
                 let (mut err, mut non_finite) =
@@ -446,19 +416,7 @@ impl Rosenbrock {
                 }
 
                 if err <= 1.0 {
-                    let fac = (err.powf(EXPONENT - 0.75 * BETA) / err_old.powf(BETA) / SAFETY)
-                        .clamp(1.0 / FAC_MAX, 1.0 / FAC_MIN);
-                    let mut h_new = step / fac;
-                    if last_rejected {
-                        h_new = h_new.min(step);
-                    }
-                    if landing && step < h {
-                        h_new = h_new.max(h);
-                    }
-                    err_old = err.max(1e-4);
-                    last_rejected = false;
-                    last_non_finite = None;
-                    h = h_new.min(tol.h_max);
+                    h = control.accepted(err, step, h, landing);
                     t = t_new;
                     y.copy_from_slice(&self.y_new);
                     std::mem::swap(&mut self.f0, &mut self.f_new);
@@ -468,23 +426,10 @@ impl Rosenbrock {
                     }
                 } else {
                     stats.rejected += 1;
-                    last_rejected = true;
-                    let h_new = if non_finite.is_some() || !err.is_finite() {
-                        last_non_finite = non_finite.or(last_non_finite);
-                        step * FAC_NON_FINITE
-                    } else {
-                        step / (err.powf(EXPONENT) / SAFETY).min(1.0 / FAC_MIN)
-                    };
-                    if h_new < tol.h_min || t + h_new == t || h_new < f64::MIN_POSITIVE {
-                        return Err(match last_non_finite {
-                            Some(index) => IntegrationError::NonFinite { t, index },
-                            None => IntegrationError::StepSizeUnderflow { t, h: h_new },
-                        });
-                    }
-                    h = h_new;
+                    h = control.rejected(t, err, non_finite, step)?;
                 }
             }
-            next_output += 1;
+            control.target_reached();
         }
         Ok(stats)
     }
