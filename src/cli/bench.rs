@@ -286,15 +286,15 @@ fn simulations_per_second<D: Dynamics>(
     Ok(total as f64 / elapsed)
 }
 
-/// Measures whole simulations of `model` (the reference model) with the generated
-/// folded dynamics, `seconds` per measurement.
+/// Measures whole simulations of `model` (the reference model) from heel strike `hs`
+/// with `cfg` and the generated folded dynamics, `seconds` per measurement.
 pub fn simulation_cost(
     model: &Model,
     seconds: f64,
+    hs: &HeelStrike,
     cfg: &RunConfig,
 ) -> Result<SimulationCost, String> {
     let dynamics = Folded;
-    let (hs, _) = bench_config(model)?;
     let cfg = cfg.clone();
     // A mid-stance state, foot loaded, for the right-hand-side timing.
     let mut rhs = Rhs::new(model, &dynamics);
@@ -331,8 +331,8 @@ pub fn simulation_cost(
         return Err(e);
     }
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let per_second_1 = simulations_per_second(model, &dynamics, &hs, &cfg, 1, seconds)?;
-    let per_second_all = simulations_per_second(model, &dynamics, &hs, &cfg, threads, seconds)?;
+    let per_second_1 = simulations_per_second(model, &dynamics, hs, &cfg, 1, seconds)?;
+    let per_second_all = simulations_per_second(model, &dynamics, hs, &cfg, threads, seconds)?;
     Ok(SimulationCost {
         rhs_ns,
         stats,
@@ -343,21 +343,38 @@ pub fn simulation_cost(
     })
 }
 
+/// The bundled sidestep (data/sidestep, the default of `stance simulate`) at the default
+/// method and tolerances, then the [`heel_strike`] sample with both methods.
 fn simulation(model: &Model, seconds: f64) -> Result<(), String> {
-    let (_, dp5) = bench_config(model)?;
+    use super::simulate_cmd::{default_controls, default_initial, default_model, load_inputs};
+    let (_, bundled, bundled_cfg) =
+        load_inputs(&default_model(), &default_controls(), &default_initial())?;
+    let bundled = HeelStrike {
+        q: bundled.q,
+        u: bundled.u,
+        cfg: bundled_cfg,
+    };
+    simulation_report(model, seconds, "bundled sidestep", &bundled, &bundled.cfg)?;
+    let (hs, dp5) = bench_config(model)?;
     let mut rosw = dp5.clone();
     rosw.method = stance_runtime::simulate::Method::RosenbrockW;
     rosw.tolerances = rosw.method.tolerances();
     for cfg in [rosw, dp5] {
-        simulation_report(model, seconds, &cfg)?;
+        simulation_report(model, seconds, "bench heel strike", &hs, &cfg)?;
     }
     Ok(())
 }
 
-fn simulation_report(model: &Model, seconds: f64, cfg: &RunConfig) -> Result<(), String> {
-    let c = simulation_cost(model, seconds, cfg)?;
+fn simulation_report(
+    model: &Model,
+    seconds: f64,
+    label: &str,
+    hs: &HeelStrike,
+    cfg: &RunConfig,
+) -> Result<(), String> {
+    let c = simulation_cost(model, seconds, hs, cfg)?;
     println!(
-        "\nsimulation ({} ms, outputs every {} ms, generated folded dynamics, \
+        "\nsimulation, {label} ({} ms, outputs every {} ms, generated folded dynamics, \
          {:?} at rel {:e}, abs {:e}):",
         cfg.duration * 1e3,
         cfg.output_dt * 1e3,
