@@ -242,14 +242,15 @@ impl<'a> StepControl<'a> {
         self.next_output += 1;
     }
 
-    /// Counts an attempt from `t` with step size `h` towards `target`: (step length,
-    /// whether it lands on the target), or the step limit error.
+    /// Counts an attempt from `t` with step size `h` towards `target`: (step length, the
+    /// time it ends at, whether it lands on the target), or the step limit error. A
+    /// landing step ends exactly at the target.
     pub(crate) fn attempt(
         &mut self,
         t: f64,
         h: f64,
         target: f64,
-    ) -> Result<(f64, bool), IntegrationError> {
+    ) -> Result<(f64, f64, bool), IntegrationError> {
         if self.attempts >= self.tol.max_steps {
             return Err(IntegrationError::StepLimit {
                 t,
@@ -259,7 +260,11 @@ impl<'a> StepControl<'a> {
         self.attempts += 1;
         // (The second test catches steps below the resolution of t.)
         let landing = t + LAND_STRETCH * h >= target || t + h >= target;
-        Ok((if landing { target - t } else { h }, landing))
+        Ok(if landing {
+            (target - t, target, true)
+        } else {
+            (h, t + h, false)
+        })
     }
 
     /// The step after an accepted attempt of length `step` (planned `h`) with error `err`.
@@ -444,7 +449,7 @@ impl Integrator {
         while t < t1 {
             let target = control.target();
             while t < target {
-                let (step, landing) = control.attempt(t, h, target)?;
+                let (step, t_new, landing) = control.attempt(t, h, target)?;
 
                 for i in 0..stage.len() {
                     stage[i] = y[i] + step * A21 * k1[i];
@@ -468,7 +473,6 @@ impl Integrator {
                         + step
                             * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
                 }
-                let t_new = if landing { target } else { t + step };
                 rhs(t_new, stage, k6);
                 for i in 0..y_new.len() {
                     y_new[i] = y[i]

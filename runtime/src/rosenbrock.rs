@@ -399,8 +399,7 @@ impl Rosenbrock {
         while t < t1 {
             let target = control.target();
             while t < target {
-                let (step, landing) = control.attempt(t, h, target)?;
-                let t_new = if landing { target } else { t + step };
+                let (step, t_new, landing) = control.attempt(t, h, target)?;
 
                 let (mut err, mut non_finite) =
                     self.attempt(&mut rhs, solver, t, step, t_new, y, tol);
