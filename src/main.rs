@@ -70,6 +70,10 @@ enum Command {
         /// Body height, m.
         #[arg(long)]
         height: f64,
+        /// Factor on every muscle's scaled Fmax (e.g. 1.5 for running, which needs more
+        /// strength than the reference model's sidestep).
+        #[arg(long, default_value_t = 1.0)]
+        strength: f64,
         /// The scaled model file to write.
         #[arg(short, long)]
         output: PathBuf,
@@ -105,6 +109,10 @@ enum Command {
         /// widely on this multimodal cost.
         #[arg(long)]
         population: Option<usize>,
+        /// CMA-ES restarts after a run stalls or converges, each from the best point so far
+        /// with twice the population (IPOP); 0 for a single run.
+        #[arg(long, default_value_t = stance::cli::fit_cmd::DEFAULT_RESTARTS)]
+        restarts: u32,
         #[arg(long)]
         out: Option<PathBuf>,
         /// Continue from OUT/checkpoint.json.
@@ -248,8 +256,9 @@ fn main() -> ExitCode {
             model,
             mass,
             height,
+            strength,
             output,
-        } => stance::cli::scale_cmd::run(&model, mass, height, &output),
+        } => stance::cli::scale_cmd::run(&model, mass, height, strength, &output),
         Command::Synth { out, trials, seed } => stance::cli::synth_cmd::run(
             &out.unwrap_or_else(stance::cli::synth_cmd::default_out),
             trials,
@@ -263,6 +272,7 @@ fn main() -> ExitCode {
             max_evaluations,
             stall,
             population,
+            restarts,
             out,
             resume,
             checkpoint_every,
@@ -283,6 +293,7 @@ fn main() -> ExitCode {
                 quiet,
                 speed_filter_hz,
                 population,
+                restarts,
             };
             stance::cli::fit_cmd::run(&opts).map(|_| ())
         }
@@ -320,6 +331,7 @@ fn main() -> ExitCode {
                 quiet: false,
                 speed_filter_hz: None,
                 population: None,
+                restarts: stance::cli::fit_cmd::DEFAULT_RESTARTS,
             };
             stance::cli::fit_cmd::run(&opts)
                 .and_then(|fit| {

@@ -2,7 +2,9 @@
 //! J < 9600 and its knee-load peaks are within 15% of the truth's. Long: run with
 //! `cargo test --release --test fit_recovery -- --ignored --nocapture`
 //! (STANCE_RECOVERY_EVALS sets the simulation budget, default 20000; STANCE_RECOVERY_SEED;
-//! STANCE_RECOVERY_METHOD anneal (default) or cmaes).
+//! STANCE_RECOVERY_METHOD anneal (default) or cmaes; STANCE_RECOVERY_RESTARTS for CMA-ES,
+//! default that of `stance fit`; STANCE_RECOVERY_FIT=path/to/fit.json judges a finished
+//! `stance fit` on the bundled data instead of fitting).
 
 use stance::cli::fit_cmd::generic_start;
 use stance::cli::simfiles::read_controls;
@@ -178,8 +180,15 @@ fn fit_recovers_the_synthetic_truth() {
     let mut settings = Settings::new(lo, hi, generic_start(&layout), seed);
     settings.stop.max_evaluations = evals;
     settings.stop.stall_evaluations = 3_000;
+    let restarts = std::env::var("STANCE_RECOVERY_RESTARTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(stance::cli::fit_cmd::DEFAULT_RESTARTS);
     let method = match std::env::var("STANCE_RECOVERY_METHOD").as_deref() {
-        Ok("cmaes") => Method::Cmaes(CmaesConfig::default()),
+        Ok("cmaes") => Method::Cmaes(CmaesConfig {
+            restarts,
+            ..CmaesConfig::default()
+        }),
         Ok("anneal") | Err(_) => Method::Anneal(AnnealConfig::quick()),
         Ok(other) => panic!("STANCE_RECOVERY_METHOD {other}: use anneal or cmaes"),
     };
@@ -198,7 +207,19 @@ fn fit_recovers_the_synthetic_truth() {
         (v.parse::<f64>().unwrap() * 1e-3, cop(&model, &t))
     });
     let start = std::time::Instant::now();
-    let outcome = opt.run(&Costs(&problem, cop_term), None, |_| {}).unwrap();
+    let outcome = match std::env::var("STANCE_RECOVERY_FIT") {
+        Ok(fit) => {
+            let best_x = stance::cli::validate_cmd::fitted_parameters(Path::new(&fit)).unwrap();
+            let mut sim = Simulator::new(&model, &Folded);
+            stance::fit::optimize::Outcome {
+                best_f: problem.cost(&mut sim, &best_x, &mut Trajectory::default()),
+                best_x,
+                evaluations: 0,
+                ..opt.outcome()
+            }
+        }
+        Err(_) => opt.run(&Costs(&problem, cop_term), None, |_| {}).unwrap(),
+    };
     let seconds = start.elapsed().as_secs_f64();
     let mut sim = Simulator::new(&model, &Folded);
     let (mut fit_t, mut truth_t) = (Trajectory::default(), Trajectory::default());

@@ -86,3 +86,17 @@ fn hamner_locked_subtalar_is_reported_and_left_out() {
     assert_eq!(target.variables.len(), 11);
     assert_eq!(target.validity_limit(), 4.0 * 11.0 * 200.0);
 }
+
+#[test]
+fn hamner_data_set_locks_the_subtalar_that_its_ik_locked() {
+    let Some((model, _)) = import() else { return };
+    let path = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/hamner2013/dataset.yaml"
+    ));
+    let (ds, _, trials) = stance::trials::read_dataset(&model, &path).unwrap();
+    assert_eq!(trials.len(), 3);
+    let subtalar = model.coordinate_index("subtalar_inversion").unwrap();
+    assert_eq!(ds.locked, vec![subtalar]);
+    assert_eq!(ds.run_config(&model).locked, vec![subtalar]);
+}

@@ -155,24 +155,35 @@ fn rosenbrock_w_agrees_with_dormand_prince_on_the_bundled_run() {
 #[test]
 fn rosenbrock_w_integration_does_not_allocate() {
     let (model, heel, cfg) = inputs();
-    let cfg = RunConfig {
+    let free = RunConfig {
         method: Method::RosenbrockW,
         tolerances: Method::RosenbrockW.tolerances(),
         duration: 0.05,
         ..cfg
     };
-    let d = Param::new(&model).unwrap();
-    let mut rhs = Rhs::new(&model, &d);
+    let subtalar = model.coordinate_index("subtalar_inversion").unwrap();
+    let locked = RunConfig {
+        locked: vec![subtalar],
+        ..free.clone()
+    };
+    for cfg in [free, locked] {
+        integrate_without_allocating(&model, &heel, &cfg);
+    }
+}
+
+fn integrate_without_allocating(model: &Model, heel: &HeelStrike, cfg: &RunConfig) {
+    let d = Param::new(model).unwrap();
+    let mut rhs = Rhs::new(model, &d);
     let mut y = vec![0.0; rhs.state_len()];
-    initial_state(&mut rhs, &cfg, &heel.q, &heel.u, &mut y).unwrap();
-    let mut stiff = StiffSolver::new(&model, &d);
+    initial_state(&mut rhs, cfg, &heel.q, &heel.u, &mut y).unwrap();
+    let mut stiff = StiffSolver::new(model, &d);
     let mut integ = Rosenbrock::new(y.len());
     let mut outputs = 0;
     let before = ALLOCATIONS.with(Cell::get);
     let stats = integ
         .integrate(
-            |t, y, dy| rhs.eval(&cfg, t, y, dy),
-            &mut stiff.bind(&cfg),
+            |t, y, dy| rhs.eval(cfg, t, y, dy),
+            &mut stiff.bind(cfg),
             0.0,
             cfg.duration,
             &mut y,

@@ -135,3 +135,25 @@ fn a_bounce_shorter_than_20_ms_stays_in_its_stance() {
         "{phases:?}"
     );
 }
+
+#[test]
+fn a_lock_on_an_unknown_coordinate_names_the_file_and_the_name() {
+    let dir = std::env::temp_dir().join(format!("stance-lock-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("dataset.yaml");
+    std::fs::write(
+        &path,
+        "description: d\nmapping: m.yaml\ntrials: []\nlock: [subtalar_inversoin]\n",
+    )
+    .unwrap();
+    let err = stance::trials::read_dataset(&model(), &path).unwrap_err();
+    assert!(
+        err.contains("dataset.yaml") && err.contains("subtalar_inversoin"),
+        "{err}"
+    );
+    assert!(
+        err.contains("subtalar_inversion"),
+        "lists the coordinates: {err}"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -5,3 +5,6 @@ synthetic: false
 mapping: mapping.yaml
 trials:
   - {kinematics: ../../../shared/data/hamner2013_running/subject01/run500_ik.mot, grf: ../../../shared/data/hamner2013_running/subject01/grf.mot}
+# The IK of this data set locked the subtalar joint (constant 0.0519 rad, see the data's
+# README): the simulations hold it there too, instead of letting it roll free.
+lock: [subtalar_inversion]

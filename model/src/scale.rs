@@ -10,6 +10,10 @@
 //! - contact: stiffness and damping x s_m / s_l (the same relative sole deformation under
 //!   body weight), friction damping and F0 x s_m; wobbling stiffness and damping x s_m
 //!   (the same natural frequency and damping rate).
+//!
+//! [`strengthen`] then multiplies every Fmax by one factor, for subjects or tasks beyond
+//! the reference model's strength (running at 5 m/s needs knee and ankle moments that a
+//! model scaled from a sidestep's cannot make).
 
 use crate::{AxisKind, ModelError, ModelFile, SubjectSpec};
 
@@ -102,4 +106,22 @@ pub fn scale(
         file.description, subject.mass_kg, subject.height_m
     );
     Ok(f)
+}
+
+/// Multiplies every muscle's Fmax in `file` by `factor` (positive and finite).
+pub fn strengthen(file: &mut ModelFile, source: &str, factor: f64) -> Result<(), ModelError> {
+    if !(factor.is_finite() && factor > 0.0) {
+        return Err(ModelError {
+            kind: crate::ErrorKind::InvalidValue,
+            file: source.into(),
+            line: None,
+            item: "muscles".into(),
+            message: format!("strength factor {factor} is not a positive number"),
+            hint: "give --strength as a factor such as 1.5 (1 keeps the scaled Fmax)".into(),
+        });
+    }
+    for m in &mut file.muscles {
+        m.fmax *= factor;
+    }
+    Ok(())
 }

@@ -1,4 +1,7 @@
-use stance_model::{scale::scale, Model};
+use stance_model::{
+    scale::{scale, strengthen},
+    Model,
+};
 
 fn reference() -> Model {
     Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/mclean2003.yaml")).unwrap()
@@ -43,4 +46,21 @@ fn scaling_needs_a_subject_and_positive_targets() {
         .contains("subject"));
     assert!(scale(&m.file, "x", f64::NAN, 1.7).is_err());
     assert!(scale(&m.file, "x", 70.0, -1.0).is_err());
+}
+
+#[test]
+fn strengthening_multiplies_fmax_only() {
+    let m = reference();
+    let mut f = scale(&m.file, "ref", 72.84, 1.768).unwrap();
+    let plain = Model::from_yaml(&serde_yaml::to_string(&f).unwrap(), "scaled").unwrap();
+    strengthen(&mut f, "ref", 1.5).unwrap();
+    let strong = Model::from_yaml(&serde_yaml::to_string(&f).unwrap(), "strong").unwrap();
+    for (a, b) in strong.muscles.iter().zip(&plain.muscles) {
+        assert!((a.fmax / b.fmax - 1.5).abs() < 1e-12);
+        assert_eq!((a.lce_opt, a.a0), (b.lce_opt, b.a0));
+    }
+    assert_eq!(strong.total_mass(), plain.total_mass());
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(strengthen(&mut f, "x", bad).is_err(), "{bad}");
+    }
 }

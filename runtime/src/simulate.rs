@@ -12,7 +12,7 @@ use crate::muscle::{
     MuscleConstants, MuscleError,
 };
 use crate::rosenbrock::Rosenbrock;
-use crate::stiff::StiffSolver;
+use crate::stiff::{cholesky_in_place, cholesky_solve, StiffSolver};
 use crate::Dynamics;
 use stance_model::{AxisKind, Model, Motion};
 use std::fmt;
@@ -121,6 +121,11 @@ pub struct RunConfig {
     pub output_dt: f64,
     pub tolerances: Tolerances,
     pub method: Method,
+    /// Coordinates held at their heel-strike value with zero speed (ascending indices),
+    /// like OpenSim's locked coordinates: a joint that the data's own model did not
+    /// move. The constraint's generalized force is whatever keeps the coordinate still;
+    /// it shows in the joint reaction loads.
+    pub locked: Vec<usize>,
 }
 
 impl RunConfig {
@@ -138,6 +143,7 @@ impl RunConfig {
             output_dt: 0.001,
             tolerances: Method::default().tolerances(),
             method: Method::default(),
+            locked: Vec::new(),
         }
     }
 }
@@ -203,6 +209,13 @@ pub struct Rhs<'m, D: Dynamics> {
     stimulation: Vec<f64>,
     /// Total ground reaction force, world frame, N.
     pub grf: [f64; 3],
+    /// Scratch of [`RunConfig::locked`]: mass matrix (nq x nq), its free-coordinate
+    /// block's Cholesky factor, pivots, right-hand side and the free coordinates.
+    lock_mass: Vec<f64>,
+    lock_factor: Vec<f64>,
+    lock_pivot: Vec<f64>,
+    lock_rhs: Vec<f64>,
+    lock_free: Vec<usize>,
 }
 
 impl<'m, D: Dynamics> Rhs<'m, D> {
@@ -223,6 +236,11 @@ impl<'m, D: Dynamics> Rhs<'m, D> {
             muscle_force: vec![0.0; s.nmuscle],
             stimulation: vec![0.0; model.groups.len()],
             grf: [0.0; 3],
+            lock_mass: vec![0.0; s.nq * s.nq],
+            lock_factor: vec![0.0; s.nq * s.nq],
+            lock_pivot: vec![0.0; s.nq],
+            lock_rhs: vec![0.0; s.nq],
+            lock_free: Vec::with_capacity(s.nq),
         }
     }
 
@@ -282,8 +300,43 @@ impl<'m, D: Dynamics> Rhs<'m, D> {
             &self.wrenches,
             &mut self.qdd,
         );
+        if !cfg.locked.is_empty() {
+            self.hold_locked(&cfg.locked, q);
+        }
         dy[..nq].copy_from_slice(u);
         dy[nq..2 * nq].copy_from_slice(&self.qdd);
+    }
+
+    /// Replaces the unconstrained accelerations in `qdd` by those with the `locked`
+    /// coordinates held still. With `M qdd = g` the free motion, the constrained one
+    /// solves `M_FF qdd_F = g_F` on the free coordinates F with `qdd_L = 0`; `g = M qdd`
+    /// needs no second dynamics call.
+    fn hold_locked(&mut self, locked: &[usize], q: &[f64]) {
+        let nq = self.model.nq();
+        self.dynamics
+            .mass_matrix(&mut self.workspace, q, &mut self.lock_mass);
+        self.lock_free.clear();
+        self.lock_free
+            .extend((0..nq).filter(|i| !locked.contains(i)));
+        let nf = self.lock_free.len();
+        let m = &self.lock_mass;
+        for (a, &i) in self.lock_free.iter().enumerate() {
+            let row = &m[i * nq..(i + 1) * nq];
+            self.lock_rhs[a] = row.iter().zip(&self.qdd).map(|(x, y)| x * y).sum();
+            for (b, &j) in self.lock_free[..=a].iter().enumerate() {
+                self.lock_factor[a * nf + b] = row[j];
+            }
+        }
+        cholesky_in_place(&mut self.lock_factor[..nf * nf], nf, &mut self.lock_pivot);
+        cholesky_solve(
+            &self.lock_factor[..nf * nf],
+            &self.lock_pivot[..nf],
+            &mut self.lock_rhs[..nf],
+        );
+        self.qdd.fill(0.0);
+        for (a, &i) in self.lock_free.iter().enumerate() {
+            self.qdd[i] = self.lock_rhs[a];
+        }
     }
 
     /// Joint reaction loads (6 per segment, see [`Dynamics::reaction_loads`]) of the
@@ -353,6 +406,14 @@ pub fn initial_state<D: Dynamics>(
             q[c] = 0.0;
             u[c] = 0.0;
         }
+    }
+    for &c in &cfg.locked {
+        if c >= nq {
+            return Err(SimulationError::BadInitialState(format!(
+                "locked coordinate index {c} is out of range (the model has {nq} coordinates)"
+            )));
+        }
+        u[c] = 0.0;
     }
     if !model.contact_points.is_empty() {
         let tz = vertical_coordinate(model).ok_or(SimulationError::NoVerticalCoordinate)?;

@@ -273,6 +273,18 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
             }
         }
 
+        // A locked coordinate has no dynamics of its own: identity mass row and column,
+        // no damping, so its stage increments stay zero.
+        for &k in &cfg.locked {
+            for i in 0..nq {
+                self.mass[k * nq + i] = 0.0;
+                self.mass[i * nq + k] = 0.0;
+                self.damping[k * nq + i] = 0.0;
+                self.damping[i * nq + k] = 0.0;
+            }
+            self.mass[k * nq + k] = 1.0;
+        }
+
         // Muscles.
         let (da, dl) = self.diag.split_at_mut(nm);
         for (i, m) in self.muscles.iter().enumerate() {
@@ -431,20 +443,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
                 f[r * n + c] = self.mass[r * n + c] * inv + self.damping[r * n + c];
             }
         }
-        // In-place Cholesky, lower triangle: A = L L^T, column by column (the rows below
-        // a pivot are independent; every dot product runs over contiguous row prefixes).
-        for j in 0..n {
-            let rest = &mut f[j * n..];
-            let (row_j, below) = rest.split_at_mut(n);
-            // A non-positive pivot (a broken state) gives NaN: the step is rejected.
-            let d = (row_j[j] - dot(&row_j[..j], &row_j[..j])).sqrt();
-            row_j[j] = d;
-            let inv_d = 1.0 / d;
-            self.inv_pivot[j] = inv_d;
-            for row_i in below.chunks_exact_mut(n) {
-                row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) * inv_d;
-            }
-        }
+        cholesky_in_place(f, n, &mut self.inv_pivot);
     }
 
     /// Overwrites `r` with (1/h_gamma I - J)^-1 r for the last factorisation.
@@ -459,19 +458,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
         for (wi, row) in w.iter_mut().zip(self.mass.chunks_exact(n)) {
             *wi = dot(row, ru);
         }
-        let f = &self.factor[..n * n];
-        let inv_pivot = &self.inv_pivot[..n];
-        for (i, row) in f.chunks_exact(n).enumerate() {
-            w[i] = (w[i] - dot(&row[..i], &w[..i])) * inv_pivot[i];
-        }
-        // L^T x = w by columns of L^T (rows of L): subtract each solved x_i at once.
-        for (i, row) in f.chunks_exact(n).enumerate().rev() {
-            let xi = w[i] * inv_pivot[i];
-            w[i] = xi;
-            for (wk, l) in w[..i].iter_mut().zip(&row[..i]) {
-                *wk -= l * xi;
-            }
-        }
+        cholesky_solve(&self.factor[..n * n], &self.inv_pivot[..n], w);
         ru.copy_from_slice(w);
         for (xq, xu) in rq.iter_mut().zip(ru.iter()) {
             *xq = hg * (*xq + xu);
@@ -554,6 +541,41 @@ impl<D: Dynamics> WSolver for Bound<'_, '_, D> {
 /// Dot product with four partial sums, so the additions do not form one long
 /// dependency chain (the triangular solves are latency bound otherwise).
 #[inline(always)]
+/// In-place Cholesky factorisation `A = L L^T` of the symmetric positive definite
+/// `n x n` row-major `a` (lower triangle read and overwritten; the upper part is not
+/// touched), column by column so that every dot product runs over contiguous row
+/// prefixes. `inv_pivot` (n) receives `1 / L_jj`. A non-positive pivot (a broken
+/// state) gives NaN, which the caller's error control rejects.
+pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize, inv_pivot: &mut [f64]) {
+    for j in 0..n {
+        let rest = &mut a[j * n..];
+        let (row_j, below) = rest.split_at_mut(n);
+        let d = (row_j[j] - dot(&row_j[..j], &row_j[..j])).sqrt();
+        row_j[j] = d;
+        let inv_d = 1.0 / d;
+        inv_pivot[j] = inv_d;
+        for row_i in below.chunks_exact_mut(n) {
+            row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) * inv_d;
+        }
+    }
+}
+
+/// Overwrites `w` (n) with `(L L^T)^-1 w` for a factor of [`cholesky_in_place`].
+pub(crate) fn cholesky_solve(factor: &[f64], inv_pivot: &[f64], w: &mut [f64]) {
+    let n = w.len();
+    for (i, row) in factor.chunks_exact(n).enumerate() {
+        w[i] = (w[i] - dot(&row[..i], &w[..i])) * inv_pivot[i];
+    }
+    // L^T x = w by columns of L^T (rows of L): subtract each solved x_i at once.
+    for (i, row) in factor.chunks_exact(n).enumerate().rev() {
+        let xi = w[i] * inv_pivot[i];
+        w[i] = xi;
+        for (wk, l) in w[..i].iter_mut().zip(&row[..i]) {
+            *wk -= l * xi;
+        }
+    }
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);

@@ -39,7 +39,13 @@ pub struct FitOptions {
     pub speed_filter_hz: Option<f64>,
     /// `--population`: CMA-ES offspring per generation (None: 4 + 3 ln n).
     pub population: Option<usize>,
+    /// `--restarts`: CMA-ES restarts (see [`CmaesConfig::restarts`]).
+    pub restarts: u32,
 }
+
+/// CMA-ES restarts of `stance fit` unless asked otherwise: enough that the population
+/// grows from 16 to 1,024, so that `--max-evaluations` ends a fit before they run out.
+pub const DEFAULT_RESTARTS: u32 = 6;
 
 /// The `--speed-filter-hz` flag of fit, validate and montecarlo, checked.
 pub fn speed_filter_flag(hz: Option<f64>) -> Result<Option<SpeedFilter>, String> {
@@ -80,7 +86,7 @@ impl<D: Dynamics> Objective for SimObjective<'_, '_, D> {
     }
 }
 
-fn method(name: &str, population: Option<usize>) -> Result<Method, String> {
+fn method(name: &str, population: Option<usize>, restarts: u32) -> Result<Method, String> {
     match (name, population) {
         ("anneal", None) => Ok(Method::Anneal(AnnealConfig::quick())),
         ("anneal", Some(_)) => {
@@ -91,6 +97,7 @@ fn method(name: &str, population: Option<usize>) -> Result<Method, String> {
         )),
         ("cmaes", lambda) => Ok(Method::Cmaes(CmaesConfig {
             lambda,
+            restarts,
             ..CmaesConfig::default()
         })),
         (other, _) => Err(format!("unknown method '{other}': use anneal or cmaes")),
@@ -149,7 +156,7 @@ fn fit_with<D: Dynamics>(
     let filter = speed_filter_flag(opts.speed_filter_hz)?;
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
     let target = Target::new(trials)?;
-    let problem = Problem::new(model, dynamics, &target, RunConfig::new(model, 0.0));
+    let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
     let layout = problem.layout.clone();
     let (lower, upper) = layout.bounds();
     std::fs::create_dir_all(&opts.out)
@@ -170,7 +177,10 @@ fn fit_with<D: Dynamics>(
         let mut settings = Settings::new(lower, upper, generic_start(&layout), opts.seed);
         settings.stop.max_evaluations = opts.max_evaluations;
         settings.stop.stall_evaluations = opts.stall_evaluations;
-        Optimizer::new(settings, method(&opts.method, opts.population)?)?
+        Optimizer::new(
+            settings,
+            method(&opts.method, opts.population, opts.restarts)?,
+        )?
     };
     let label = if dataset.synthetic {
         "SYNTHETIC data"
@@ -182,8 +192,9 @@ fn fit_with<D: Dynamics>(
         println!("  left out: {}: {why}", MEASURED[*j]);
     }
     println!(
-        "  initial speeds: central differences; low-pass filter: {}",
-        speed_filter_text(dataset.speed_filter_hz)
+        "  initial speeds: central differences; low-pass filter: {}; locked coordinates: {}",
+        speed_filter_text(dataset.speed_filter_hz),
+        dataset.locked_text()
     );
     let bar = progress_bar(opts.max_evaluations, opts.quiet);
     let start = Instant::now();
@@ -227,6 +238,7 @@ fn write_results<D: Dynamics>(
         "dataset": opts.dataset.display().to_string(),
         "dataset_description": description,
         "speed_filter_hz": dataset.speed_filter_hz,
+        "locked_coordinates": dataset.lock,
         "model": opts.model.display().to_string(),
         "cost_J": outcome.best_f,
         "validity_limit": limit,

@@ -20,7 +20,6 @@ use crate::montecarlo::{Config, SampleOutcome, Sampler, Shard, Study};
 use crate::trials::{read_dataset_with, Target};
 use indicatif::{ProgressBar, ProgressStyle};
 use stance_model::Model;
-use stance_runtime::simulate::RunConfig;
 use stance_runtime::Dynamics;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -185,7 +184,7 @@ fn run_with<D: Dynamics>(
     let filter = speed_filter_flag(opts.speed_filter_hz)?;
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
     let target = Target::new(trials)?;
-    let problem = Problem::new(model, dynamics, &target, RunConfig::new(model, 0.0));
+    let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
     if x.len() != problem.layout.len() {
         return Err(format!(
             "{}: the fit has {} parameters, model '{}' needs {}",
@@ -222,6 +221,7 @@ fn run_with<D: Dynamics>(
         dataset: opts.dataset.display().to_string(),
         dataset_description: dataset.description.clone(),
         speed_filter_hz: dataset.speed_filter_hz,
+        locked_coordinates: dataset.lock.clone(),
         fit: opts.fit.display().to_string(),
         model_file: opts.model.display().to_string(),
         trials: target.trials.len(),

@@ -3,14 +3,22 @@
 use crate::cli::output::write_atomic;
 use std::path::Path;
 
-pub fn run(model: &Path, mass_kg: f64, height_m: f64, output: &Path) -> Result<(), String> {
+/// Writes `model` scaled to `mass_kg` and `height_m`, every Fmax then times `strength`.
+pub fn run(
+    model: &Path,
+    mass_kg: f64,
+    height_m: f64,
+    strength: f64,
+    output: &Path,
+) -> Result<(), String> {
     let m = crate::cli::check::load(model)?;
-    let scaled = stance_model::scale::scale(&m.file, &m.source, mass_kg, height_m)
+    let mut scaled = stance_model::scale::scale(&m.file, &m.source, mass_kg, height_m)
         .map_err(|e| e.to_string())?;
+    stance_model::scale::strengthen(&mut scaled, &m.source, strength).map_err(|e| e.to_string())?;
     let yaml = serde_yaml::to_string(&scaled)
         .map_err(|e| format!("cannot write the scaled model: {e}"))?;
     let header = format!(
-        "# {} scaled by `stance scale` to {mass_kg} kg, {height_m} m from {}.\n# Law: lengths x height ratio; masses x mass ratio; inertias x mass x height^2;\n# muscle lengths and moment arms x height ratio; Fmax x mass/height; see model/src/scale.rs.\n",
+        "# {} scaled by `stance scale` to {mass_kg} kg, {height_m} m from {}.\n# Law: lengths x height ratio; masses x mass ratio; inertias x mass x height^2;\n# muscle lengths and moment arms x height ratio; Fmax x mass/height x strength {strength}; see model/src/scale.rs.\n",
         m.name,
         model.display()
     );
@@ -19,7 +27,7 @@ pub fn run(model: &Path, mass_kg: f64, height_m: f64, output: &Path) -> Result<(
         .map_err(|e| format!("the scaled model does not validate: {e}"))?;
     write_atomic(output, &text)?;
     println!(
-        "wrote {} ({} kg, {} m)",
+        "wrote {} ({} kg, {} m, strength x {strength})",
         output.display(),
         mass_kg,
         height_m

@@ -7,10 +7,10 @@ use crate::cli::fit_cmd::{speed_filter_flag, speed_filter_text};
 use crate::cli::output::write_atomic;
 use crate::cli::simulate_cmd::{figure, panel, register_font, temp_path, COLORS};
 use crate::fit::cost::{rms_over_sd, simulated_variables, Problem};
-use crate::trials::{read_dataset_with, Target, MEASURED, SAMPLES};
+use crate::trials::{read_dataset_with, DatasetFile, Target, MEASURED, SAMPLES};
 use plotters::prelude::*;
 use stance_model::Model;
-use stance_runtime::simulate::{RunConfig, Simulator, Trajectory};
+use stance_runtime::simulate::{Simulator, Trajectory};
 use stance_runtime::Dynamics;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -170,10 +170,10 @@ pub fn report(
     model: &Model,
     target: &Target,
     v: &Validation,
-    synthetic: bool,
+    ds: &DatasetFile,
     source: &str,
-    speed_filter_hz: Option<f64>,
 ) -> String {
+    let (synthetic, speed_filter_hz) = (ds.synthetic, ds.speed_filter_hz);
     let mut r = String::new();
     let label = if synthetic {
         "SYNTHETIC data (made by stance synth, not measured)"
@@ -182,10 +182,11 @@ pub fn report(
     };
     let _ = writeln!(
         r,
-        "# Validation of the fitted simulation\n\nData: {source}: {label}, {} trials. Model: {}. Initial speeds: central differences of the kinematics; low-pass filter (zero-lag Butterworth): {}.\n",
+        "# Validation of the fitted simulation\n\nData: {source}: {label}, {} trials. Model: {}. Initial speeds: central differences of the kinematics; low-pass filter (zero-lag Butterworth): {}. Coordinates held locked in every simulation: {}.\n",
         target.trials.len(),
         model.name,
-        speed_filter_text(speed_filter_hz)
+        speed_filter_text(speed_filter_hz),
+        ds.locked_text()
     );
     let limit = target.validity_limit();
     let _ = writeln!(
@@ -481,7 +482,7 @@ fn validate_with<D: Dynamics>(
         println!("{note}");
     }
     let target = Target::new(trials)?;
-    let problem = Problem::new(model, dynamics, &target, RunConfig::new(model, 0.0));
+    let problem = Problem::new(model, dynamics, &target, ds.run_config(model));
     if x.len() != problem.layout.len() {
         return Err(format!(
             "the fit has {} parameters, the model needs {}",
@@ -496,14 +497,7 @@ fn validate_with<D: Dynamics>(
     let report_path = out.join("report.md");
     write_atomic(
         &report_path,
-        &report(
-            model,
-            &target,
-            &v,
-            ds.synthetic,
-            &dataset.display().to_string(),
-            ds.speed_filter_hz,
-        ),
+        &report(model, &target, &v, &ds, &dataset.display().to_string()),
     )?;
     println!(
         "validation: J = {:.0} (limit {:.0}); report in {}",

@@ -953,6 +953,12 @@ pub struct CmaesConfig {
     /// Stop when the condition number of C exceeds this.
     #[serde(with = "exact")]
     pub max_condition: f64,
+    /// Restarts after a run stalls, converges or degenerates (IPOP-CMA-ES, Auger & Hansen
+    /// 2005, but from the best point so far): each starts a fresh distribution at the best
+    /// point with `sigma0` and twice the previous population, and its stall window
+    /// ([`Stopping::stall_evaluations`]) doubles with the population so that it spans as
+    /// many generations as the first run's. 0: one run.
+    pub restarts: u32,
 }
 
 impl Default for CmaesConfig {
@@ -962,6 +968,7 @@ impl Default for CmaesConfig {
             sigma0: 0.3,
             min_sigma: 1e-12,
             max_condition: 1e14,
+            restarts: 0,
         }
     }
 }
@@ -1009,6 +1016,11 @@ pub struct Cmaes {
     last_f: f64,
     stall: StallWatch,
     stop: Option<StopReason>,
+    /// Restarts made so far, and the generation the current run began at.
+    #[serde(default)]
+    restarts_done: u32,
+    #[serde(default)]
+    run_start: u64,
 }
 
 /// Hansen's default strategy parameters.
@@ -1097,9 +1109,36 @@ impl Cmaes {
             last_f: f64::INFINITY,
             stall: StallWatch::default(),
             stop: None,
+            restarts_done: 0,
+            run_start: 0,
             settings,
             config,
         })
+    }
+
+    /// Restarts made so far (see [`CmaesConfig::restarts`]).
+    pub fn restarts_done(&self) -> u32 {
+        self.restarts_done
+    }
+
+    /// A fresh distribution at the best point with sigma0 and twice the population.
+    fn restart(&mut self) {
+        let n = self.mean.len();
+        let (lower, upper) = (&self.settings.lower, &self.settings.upper);
+        self.mean = (0..n)
+            .map(|i| (self.best_x[i] - lower[i]) / (upper[i] - lower[i]))
+            .collect();
+        self.sigma = self.config.sigma0;
+        let identity = DMatrix::<f64>::identity(n, n).as_slice().to_vec();
+        self.c.clone_from(&identity);
+        self.b = identity;
+        self.d = vec![1.0; n];
+        self.ps = vec![0.0; n];
+        self.pc = vec![0.0; n];
+        self.lambda *= 2;
+        self.restarts_done += 1;
+        self.run_start = self.generation;
+        self.stall = StallWatch::default();
     }
 
     pub fn sigma(&self) -> f64 {
@@ -1169,7 +1208,7 @@ impl Cmaes {
         let ps = (1.0 - s.cs) * DVector::from_column_slice(&self.ps)
             + (s.cs * (2.0 - s.cs) * s.mueff).sqrt() * c_inv_sqrt_yw;
         let ps_norm = ps.norm();
-        let decay = 1.0 - (1.0 - s.cs).powf(2.0 * (self.generation + 1) as f64);
+        let decay = 1.0 - (1.0 - s.cs).powf(2.0 * (self.generation - self.run_start + 1) as f64);
         let hsig = ps_norm / decay.sqrt() < (1.4 + 2.0 / (n as f64 + 1.0)) * s.chi_n;
         let hsig = if hsig { 1.0 } else { 0.0 };
         let pc = (1.0 - s.cc) * DVector::from_column_slice(&self.pc)
@@ -1199,7 +1238,12 @@ impl Cmaes {
 
     fn check_stop(&mut self) {
         let stop = &self.settings.stop;
-        let stalled = self.stall.update(self.evaluations, self.best_f, stop);
+        // A restart's stall window is as many generations as the first run's.
+        let window = Stopping {
+            stall_evaluations: stop.stall_evaluations << self.restarts_done,
+            ..stop.clone()
+        };
+        let stalled = self.stall.update(self.evaluations, self.best_f, &window);
         let d_max = self.d.iter().cloned().fold(0.0, f64::max);
         let d_min = self.d.iter().cloned().fold(f64::INFINITY, f64::min);
         let finite = self.sigma.is_finite() && self.sigma > 0.0 && d_max.is_finite();
@@ -1216,6 +1260,17 @@ impl Cmaes {
         } else {
             None
         };
+        let restartable = matches!(
+            self.stop,
+            Some(StopReason::Degenerate | StopReason::Sigma | StopReason::Stalled)
+        );
+        if restartable
+            && self.restarts_done < self.config.restarts
+            && self.evaluations + 2 * self.lambda as u64 <= stop.max_evaluations
+        {
+            self.restart();
+            self.stop = None;
+        }
     }
 }
 
@@ -1712,6 +1767,72 @@ mod tests {
             assert_eq!(end_a, end_b);
             let _ = std::fs::remove_file(path_a);
             let _ = std::fs::remove_file(path_b);
+        }
+    }
+
+    /// Minimum 0 at the origin, a local minimum near every integer point.
+    fn rastrigin(x: &[f64]) -> f64 {
+        x.iter()
+            .map(|x| x * x - 10.0 * (2.0 * std::f64::consts::PI * x).cos() + 10.0)
+            .sum()
+    }
+
+    fn restarting(seed: u64, restarts: u32) -> Optimizer {
+        let mut s = settings(6, -5.12, 5.12, 3.3, seed);
+        s.stop = Stopping {
+            max_evaluations: 20_000,
+            stall_evaluations: 600,
+            ..Stopping::default()
+        };
+        let c = CmaesConfig {
+            restarts,
+            ..CmaesConfig::default()
+        };
+        Optimizer::new(s, Method::Cmaes(c)).unwrap()
+    }
+
+    #[test]
+    fn restarts_escape_local_minima_and_resume_bit_identically() {
+        let objective = parallel(rastrigin);
+        for seed in 1..=3 {
+            let single = restarting(seed, 0).run(&objective, None, |_| {}).unwrap();
+            let mut a = restarting(seed, 6);
+            let end_a = a.run(&objective, None, |_| {}).unwrap();
+            let Optimizer::Cmaes(c) = &a else {
+                unreachable!()
+            };
+            println!(
+                "seed {seed}: one run {:.3} in {}, with restarts {:.3} in {} ({} restarts)",
+                single.best_f,
+                single.evaluations,
+                end_a.best_f,
+                end_a.evaluations,
+                c.restarts_done()
+            );
+            assert!(c.restarts_done() > 0);
+            assert!(
+                end_a.best_f < single.best_f,
+                "{} vs {}",
+                end_a.best_f,
+                single.best_f
+            );
+            assert!(end_a.evaluations <= 20_000);
+
+            // Interrupted after the first restart and resumed: the same end.
+            let path = temp_path(&format!("restart-{seed}.json"));
+            let mut b = restarting(seed, 6);
+            while matches!(&b, Optimizer::Cmaes(c) if c.restarts_done() == 0) {
+                assert!(b.step(&objective));
+            }
+            b.step(&objective);
+            b.save(&path).unwrap();
+            drop(b);
+            let end_b = resume(&path)
+                .unwrap()
+                .run(&objective, None, |_| {})
+                .unwrap();
+            assert_eq!(end_a, end_b);
+            let _ = std::fs::remove_file(path);
         }
     }
 

@@ -135,6 +135,9 @@ pub struct Manifest {
     /// Low-pass cutoff of the kinematics behind the initial speeds, Hz; null: unfiltered.
     #[serde(default)]
     pub speed_filter_hz: Option<f64>,
+    /// Coordinates held locked in every sample (the data set's `lock`).
+    #[serde(default)]
+    pub locked_coordinates: Vec<String>,
     pub fit: String,
     pub model_file: String,
     pub trials: usize,

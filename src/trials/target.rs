@@ -5,6 +5,7 @@ use super::filter::SpeedFilter;
 use super::table::{interpolate, Table};
 use serde::Deserialize;
 use stance_model::{AxisKind, Model};
+use stance_runtime::simulate::RunConfig;
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -370,6 +371,10 @@ impl Target {
 /// differences that give each trial's heel-strike speeds. Coordinates and target values
 /// are never filtered. Left out (the default), the speeds are differences of the data as
 /// read, as in the paper.
+///
+/// `lock` (optional): model coordinates that every simulation of this data set holds at
+/// the heel-strike value with zero speed ([`RunConfig::locked`]), for joints that the
+/// data's own model did not move (OpenSim IK often locks the subtalar joint).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetFile {
@@ -383,6 +388,51 @@ pub struct DatasetFile {
     /// After [`read_dataset_with`], the cutoff used (the override when one was given).
     #[serde(default)]
     pub speed_filter_hz: Option<f64>,
+    /// Names of the coordinates to hold locked.
+    #[serde(default)]
+    pub lock: Vec<String>,
+    /// `lock` as model coordinate indices, ascending (set by [`read_dataset_with`]).
+    #[serde(skip)]
+    pub locked: Vec<usize>,
+}
+
+impl DatasetFile {
+    /// The base run of this data set on `model`: [`RunConfig::new`] with the data set's
+    /// locked coordinates.
+    pub fn run_config(&self, model: &Model) -> RunConfig {
+        RunConfig {
+            locked: self.locked.clone(),
+            ..RunConfig::new(model, 0.0)
+        }
+    }
+
+    /// The locked coordinates' names, for reports ("none" when there are none).
+    pub fn locked_text(&self) -> String {
+        if self.lock.is_empty() {
+            "none".into()
+        } else {
+            self.lock.join(", ")
+        }
+    }
+}
+
+/// Model coordinate indices (ascending) of the names in a data set's `lock` list.
+fn resolve_locks(model: &Model, names: &[String], file: &str) -> Result<Vec<usize>, String> {
+    let mut locked = vec![];
+    for name in names {
+        let k = model.coordinate_index(name).ok_or_else(|| {
+            let known: Vec<&str> = model.coordinates.iter().map(|c| c.name.as_str()).collect();
+            format!(
+                "{file}: lock: '{name}' is not a coordinate of model '{}'; use one of: {}",
+                model.name,
+                known.join(", ")
+            )
+        })?;
+        locked.push(k);
+    }
+    locked.sort_unstable();
+    locked.dedup();
+    Ok(locked)
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -417,6 +467,7 @@ pub fn read_dataset_with(
         (None, None) => None,
     };
     ds.speed_filter_hz = filter.as_ref().map(|f| f.cutoff_hz);
+    ds.locked = resolve_locks(model, &ds.lock, &file)?;
     let dir = path.parent().unwrap_or(Path::new("."));
     let mapping = Mapping::read(&dir.join(&ds.mapping))?;
     let mut trials = vec![];
