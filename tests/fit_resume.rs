@@ -73,3 +73,43 @@ fn fit_killed_and_resumed_ends_where_an_uninterrupted_fit_ends() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(best(&whole), best(&parts));
 }
+
+/// Resuming under other optimizer options or other inputs would continue a different
+/// search: both are refused with what differs.
+#[test]
+fn resume_refuses_other_options_or_inputs() {
+    let out = std::env::temp_dir().join(format!("stance-resume-other-{}", std::process::id()));
+    let run = |extra: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_stance"));
+        c.args([
+            "fit",
+            "--max-evaluations",
+            "40",
+            "--checkpoint-every",
+            "20",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&out)
+        .args(extra);
+        c.output().unwrap()
+    };
+    let o = run(&[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (extra, says) in [
+        (vec!["--resume", "--seed", "8"], "other fit options"),
+        (vec!["--resume", "--stall", "500"], "other fit options"),
+        (vec!["--resume", "--speed-filter-hz", "12"], "other inputs"),
+    ] {
+        let o = run(&extra);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{extra:?} was accepted");
+        assert!(
+            err.contains(says) && err.contains("--resume"),
+            "{extra:?}: {err}"
+        );
+    }
+    let o = run(&["--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let _ = std::fs::remove_dir_all(out);
+}

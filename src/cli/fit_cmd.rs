@@ -58,6 +58,59 @@ pub fn speed_filter_text(hz: Option<f64>) -> String {
     hz.map_or("none".into(), |hz| format!("{hz} Hz"))
 }
 
+/// What a fit's cost depends on besides the optimizer: resuming under other inputs would
+/// continue a search on a different problem.
+fn problem_description(opts: &FitOptions, dataset: &DatasetFile) -> String {
+    let v = json!({
+        "model": opts.model.display().to_string(),
+        "dataset": opts.dataset.display().to_string(),
+        "speed_filter_hz": dataset.speed_filter_hz,
+        "locked_coordinates": dataset.lock,
+    });
+    serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
+}
+
+/// Refuses to resume a checkpoint made with other optimizer options (method, seed,
+/// population, restarts, stall window, budget).
+fn same_run(path: &Path, resumed: &Optimizer, fresh: &Optimizer) -> Result<(), String> {
+    let (a, b) = (resumed.outcome(), fresh.outcome());
+    if a.settings == b.settings && a.config == b.config {
+        return Ok(());
+    }
+    let show = |o: &Outcome| {
+        format!(
+            "seed {}, max {} simulations, stall {}, {:?}",
+            o.settings.seed,
+            o.settings.stop.max_evaluations,
+            o.settings.stop.stall_evaluations,
+            o.config
+        )
+    };
+    Err(format!(
+        "{}: the checkpoint was made with other fit options ({}) than these ({}); give the interrupted fit's options again, or leave out --resume to start afresh",
+        path.display(),
+        show(&a),
+        show(&b)
+    ))
+}
+
+/// Refuses to resume on another model, data set, speed filter or locks.
+fn same_problem(path: &Path, now: &str) -> Result<(), String> {
+    let before = std::fs::read_to_string(path).map_err(|e| {
+        format!(
+            "{}: cannot read ({e}): was the checkpoint made by this version of stance fit?",
+            path.display()
+        )
+    })?;
+    if before == now {
+        return Ok(());
+    }
+    Err(format!(
+        "{}: the interrupted fit had other inputs:\n{before}these are:\n{now}give the same --model, --dataset and --speed-filter-hz, or leave out --resume",
+        path.display()
+    ))
+}
+
 /// A generic start: every stimulation 0.2, wobbling values mid-range (not the truth).
 pub fn generic_start(layout: &Layout) -> Vec<f64> {
     let mut x = vec![0.2; NODE_TIMES.len() * layout.groups];
@@ -165,8 +218,19 @@ fn fit_with<D: Dynamics>(
         path: opts.out.join("checkpoint.json"),
         every: opts.checkpoint_every,
     };
+    let mut settings = Settings::new(lower, upper, generic_start(&layout), opts.seed);
+    settings.stop.max_evaluations = opts.max_evaluations;
+    settings.stop.stall_evaluations = opts.stall_evaluations;
+    let fresh = Optimizer::new(
+        settings,
+        method(&opts.method, opts.population, opts.restarts)?,
+    )?;
+    let problem_file = opts.out.join("fit_problem.json");
+    let problem_text = problem_description(opts, &dataset);
     let mut optimizer = if opts.resume {
         let o = optimize::resume(&checkpoint.path)?;
+        same_run(&checkpoint.path, &o, &fresh)?;
+        same_problem(&problem_file, &problem_text)?;
         println!(
             "resuming from {} ({} simulations done)",
             checkpoint.path.display(),
@@ -174,13 +238,8 @@ fn fit_with<D: Dynamics>(
         );
         o
     } else {
-        let mut settings = Settings::new(lower, upper, generic_start(&layout), opts.seed);
-        settings.stop.max_evaluations = opts.max_evaluations;
-        settings.stop.stall_evaluations = opts.stall_evaluations;
-        Optimizer::new(
-            settings,
-            method(&opts.method, opts.population, opts.restarts)?,
-        )?
+        write_atomic(&problem_file, &problem_text)?;
+        fresh
     };
     let label = if dataset.synthetic {
         "SYNTHETIC data"
