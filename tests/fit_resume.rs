@@ -75,33 +75,37 @@ fn fit_killed_and_resumed_ends_where_an_uninterrupted_fit_ends() {
 }
 
 /// Resuming under other optimizer options or other inputs would continue a different
-/// search: both are refused with what differs.
+/// search: both are refused with what differs. A larger budget is allowed, and continues
+/// the fit exactly as a fit given that budget from the start.
 #[test]
 fn resume_refuses_other_options_or_inputs() {
     let out = std::env::temp_dir().join(format!("stance-resume-other-{}", std::process::id()));
-    let run = |extra: &[&str]| {
+    let whole = out.with_extension("whole");
+    let run = |dir: &Path, budget: &str, extra: &[&str]| {
         let mut c = Command::new(env!("CARGO_BIN_EXE_stance"));
         c.args([
             "fit",
             "--max-evaluations",
-            "40",
+            budget,
             "--checkpoint-every",
             "20",
             "--quiet",
-            "--out",
         ])
-        .arg(&out)
+        .arg("--out")
+        .arg(dir)
         .args(extra);
         c.output().unwrap()
     };
-    let o = run(&[]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ok = |o: std::process::Output| {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr))
+    };
+    ok(run(&out, "40", &[]));
     for (extra, says) in [
         (vec!["--resume", "--seed", "8"], "other fit options"),
         (vec!["--resume", "--stall", "500"], "other fit options"),
         (vec!["--resume", "--speed-filter-hz", "12"], "other inputs"),
     ] {
-        let o = run(&extra);
+        let o = run(&out, "40", &extra);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{extra:?} was accepted");
         assert!(
@@ -109,7 +113,10 @@ fn resume_refuses_other_options_or_inputs() {
             "{extra:?}: {err}"
         );
     }
-    let o = run(&["--resume"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(run(&out, "40", &["--resume"]));
+    ok(run(&out, "80", &["--resume"]));
+    ok(run(&whole, "80", &[]));
+    assert_eq!(best(&out), best(&whole));
     let _ = std::fs::remove_dir_all(out);
+    let _ = std::fs::remove_dir_all(whole);
 }

@@ -71,7 +71,7 @@ fn problem_description(opts: &FitOptions, dataset: &DatasetFile) -> String {
 }
 
 /// Refuses to resume a checkpoint made with other optimizer options (method, seed,
-/// population, restarts, stall window, budget).
+/// population, restarts, stall window); the budget may change.
 fn same_run(path: &Path, resumed: &Optimizer, fresh: &Optimizer) -> Result<(), String> {
     let (a, b) = (resumed.outcome(), fresh.outcome());
     if a.settings == b.settings && a.config == b.config {
@@ -79,11 +79,8 @@ fn same_run(path: &Path, resumed: &Optimizer, fresh: &Optimizer) -> Result<(), S
     }
     let show = |o: &Outcome| {
         format!(
-            "seed {}, max {} simulations, stall {}, {:?}",
-            o.settings.seed,
-            o.settings.stop.max_evaluations,
-            o.settings.stop.stall_evaluations,
-            o.config
+            "seed {}, stall {}, {:?}",
+            o.settings.seed, o.settings.stop.stall_evaluations, o.config
         )
     };
     Err(format!(
@@ -228,7 +225,8 @@ fn fit_with<D: Dynamics>(
     let problem_file = opts.out.join("fit_problem.json");
     let problem_text = problem_description(opts, &dataset);
     let mut optimizer = if opts.resume {
-        let o = optimize::resume(&checkpoint.path)?;
+        let mut o = optimize::resume(&checkpoint.path)?;
+        o.set_max_evaluations(opts.max_evaluations);
         same_run(&checkpoint.path, &o, &fresh)?;
         same_problem(&problem_file, &problem_text)?;
         println!(

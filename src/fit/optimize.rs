@@ -333,6 +333,20 @@ impl Optimizer {
             Method::Cmaes(config) => Optimizer::Cmaes(Cmaes::new(settings, config)?),
         })
     }
+
+    /// Gives a (resumed) run another simulation budget. A run that had stopped on its old
+    /// budget goes on, exactly as a run started with the new budget would have (the budget
+    /// only ever decides when to stop).
+    pub fn set_max_evaluations(&mut self, max_evaluations: u64) {
+        let (settings, stop) = match self {
+            Optimizer::Anneal(o) => (&mut o.settings, &mut o.stop),
+            Optimizer::Cmaes(o) => (&mut o.settings, &mut o.stop),
+        };
+        settings.stop.max_evaluations = max_evaluations;
+        if *stop == Some(StopReason::MaxEvaluations) {
+            *stop = None;
+        }
+    }
 }
 
 /// Reads a state saved by either method ([`Minimizer::resume`] of [`Optimizer`]).
