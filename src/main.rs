@@ -100,17 +100,19 @@ enum Command {
         method: String,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        #[arg(long, default_value_t = 60_000)]
+        /// Simulation budget (CMA-ES seeds 1-3 on the bundled data agree within 5 % by
+        /// 75,000; about 9 min on 2 cores).
+        #[arg(long, default_value_t = stance::cli::fit_cmd::DEFAULT_MAX_EVALUATIONS)]
         max_evaluations: u64,
         /// Stop when the best J has not fallen 1% within this many simulations.
-        #[arg(long, default_value_t = 3_000)]
+        #[arg(long, default_value_t = stance::cli::fit_cmd::DEFAULT_STALL)]
         stall: u64,
         /// CMA-ES offspring per generation (default 4 + 3 ln 61 = 16); larger explores more
         /// widely on this multimodal cost.
         #[arg(long)]
         population: Option<usize>,
         /// CMA-ES restarts after a run stalls or converges, each from the best point so far
-        /// with twice the population (IPOP); 0 for a single run.
+        /// with twice the population (IPOP); default none (they did not help the bundled fit).
         #[arg(long, default_value_t = stance::cli::fit_cmd::DEFAULT_RESTARTS)]
         restarts: u32,
         #[arg(long)]

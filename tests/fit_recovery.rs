@@ -179,7 +179,7 @@ fn fit_recovers_the_synthetic_truth() {
     let (lo, hi) = layout.bounds();
     let mut settings = Settings::new(lo, hi, generic_start(&layout), seed);
     settings.stop.max_evaluations = evals;
-    settings.stop.stall_evaluations = 3_000;
+    settings.stop.stall_evaluations = stance::cli::fit_cmd::DEFAULT_STALL;
     let restarts = std::env::var("STANCE_RECOVERY_RESTARTS")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -275,4 +275,51 @@ fn fit_recovers_the_synthetic_truth() {
             pt[k]
         );
     }
+}
+
+/// Issue 4: fits with three seeds end within 5 % of each other in J. Runs `stance fit
+/// --method cmaes` with its defaults for seeds 1-3 (about 8 min each on 2 cores), or judges
+/// finished fits given as STANCE_SEED_FITS=a/fit.json,b/fit.json,c/fit.json.
+#[test]
+#[ignore = "three full fits: about 25 minutes in release"]
+fn three_seeds_end_within_five_percent() {
+    let fits: Vec<std::path::PathBuf> = match std::env::var("STANCE_SEED_FITS") {
+        Ok(list) => list.split(',').map(Into::into).collect(),
+        Err(_) => (1..=3)
+            .map(|seed| {
+                let out = std::env::temp_dir()
+                    .join(format!("stance-seeds-{}-{seed}", std::process::id()));
+                let status = std::process::Command::new(env!("CARGO_BIN_EXE_stance"))
+                    .args(["fit", "--method", "cmaes", "--quiet", "--seed"])
+                    .arg(seed.to_string())
+                    .arg("--out")
+                    .arg(&out)
+                    .status()
+                    .unwrap();
+                assert!(status.success());
+                out.join("fit.json")
+            })
+            .collect(),
+    };
+    let js: Vec<f64> = fits
+        .iter()
+        .map(|f| {
+            let v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap();
+            println!(
+                "{}: J = {}, {} simulations, {:.0} s, stop {}",
+                f.display(),
+                v["cost_J"],
+                v["evaluations"],
+                v["seconds_this_run"].as_f64().unwrap_or(0.0),
+                v["stop"]
+            );
+            v["cost_J"].as_f64().unwrap()
+        })
+        .collect();
+    let (lo, hi) = js
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(l, h), &j| (l.min(j), h.max(j)));
+    println!("spread (max - min) / min = {:.1} %", 100.0 * (hi - lo) / lo);
+    assert!(hi - lo <= 0.05 * lo, "J of the seeds: {js:?}");
 }

@@ -43,9 +43,19 @@ pub struct FitOptions {
     pub restarts: u32,
 }
 
-/// CMA-ES restarts of `stance fit` unless asked otherwise: enough that the population
-/// grows from 16 to 1,024, so that `--max-evaluations` ends a fit before they run out.
-pub const DEFAULT_RESTARTS: u32 = 6;
+/// CMA-ES restarts of `stance fit` unless asked otherwise: none. On the bundled fit
+/// (seed 1, 60,000 simulations) three restarts from the best point never improved on
+/// it (J 218.0), while one run given a longer stall window went on to J 139.0.
+pub const DEFAULT_RESTARTS: u32 = 0;
+
+/// Stall window of `stance fit` (simulations without a 1 % fall of the best J). CMA-ES
+/// on the 61 parameters makes slow, steady progress: 3,000 stopped seed 1 at J 218.0
+/// after 26,545 simulations; 12,000 let it reach J 139.0 in 60,000 and 131.6 in 75,000.
+pub const DEFAULT_STALL: u64 = 12_000;
+
+/// Simulation budget of `stance fit`: CMA-ES seed 1 on the bundled data is at J 139.0
+/// after 60,000 simulations and 131.6 after 75,000 (seed 2: 131.6 after 60,000).
+pub const DEFAULT_MAX_EVALUATIONS: u64 = 75_000;
 
 /// The `--speed-filter-hz` flag of fit, validate and montecarlo, checked.
 pub fn speed_filter_flag(hz: Option<f64>) -> Result<Option<SpeedFilter>, String> {
