@@ -1,7 +1,8 @@
 //! Recovery on the bundled SYNTHETIC data (issue 4): from a generic start, the fit reaches
-//! J < 9600 and its knee-load peaks are within 15% of the truth's. Long: run with
+//! J < 9600 and its knee-load peaks are within 15% of the truth's (mean peaks over the ten
+//! trials' true heel strikes, fitted controls against true ones). Long: run with
 //! `cargo test --release --test fit_recovery -- --ignored --nocapture`
-//! (STANCE_RECOVERY_EVALS sets the simulation budget, default 20000; STANCE_RECOVERY_SEED;
+//! (STANCE_RECOVERY_EVALS sets the simulation budget, default that of `stance fit`; STANCE_RECOVERY_SEED;
 //! STANCE_RECOVERY_METHOD anneal (default) or cmaes; STANCE_RECOVERY_RESTARTS for CMA-ES,
 //! default that of `stance fit`; STANCE_RECOVERY_FIT=path/to/fit.json judges a finished
 //! `stance fit` on the bundled data instead of fitting).
@@ -157,7 +158,7 @@ fn fit_recovers_the_synthetic_truth() {
     let evals: u64 = std::env::var("STANCE_RECOVERY_EVALS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(20_000);
+        .unwrap_or(stance::cli::fit_cmd::DEFAULT_MAX_EVALUATIONS);
     let seed: u64 = std::env::var("STANCE_RECOVERY_SEED")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -243,36 +244,44 @@ fn fit_recovers_the_synthetic_truth() {
     println!("peaks fit  [anterior N, valgus N m, internal N m] = {pf:.1?}\npeaks truth                                    = {pt:.1?}");
     // The truth behind each trial, from its own true heel strike: how much the peaks vary
     // between trials, for scale.
-    let per_trial: Vec<[f64; 3]> = true_initial_states(&model)
-        .iter()
-        .map(|(q, u)| {
-            let mut t = Trajectory::default();
-            problem.simulate(&mut sim, &truth, q, u, &mut t).unwrap();
-            peaks(&t)
-        })
-        .collect();
-    let n = per_trial.len() as f64;
-    let mean: [f64; 3] = std::array::from_fn(|k| per_trial.iter().map(|p| p[k]).sum::<f64>() / n);
-    let sd: [f64; 3] = std::array::from_fn(|k| {
-        (per_trial
+    let states = true_initial_states(&model);
+    let mut per_trial = |x: &[f64]| -> ([f64; 3], [f64; 3]) {
+        let p: Vec<[f64; 3]> = states
             .iter()
-            .map(|p| (p[k] - mean[k]).powi(2))
-            .sum::<f64>()
-            / (n - 1.0))
-            .sqrt()
-    });
+            .map(|(q, u)| {
+                let mut t = Trajectory::default();
+                problem.simulate(&mut sim, x, q, u, &mut t).unwrap();
+                peaks(&t)
+            })
+            .collect();
+        let n = p.len() as f64;
+        let mean: [f64; 3] = std::array::from_fn(|k| p.iter().map(|p| p[k]).sum::<f64>() / n);
+        let sd = std::array::from_fn(|k| {
+            (p.iter().map(|p| (p[k] - mean[k]).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        });
+        (mean, sd)
+    };
+    let (mean, sd) = per_trial(&truth);
     println!("peaks truth per trial, mean (SD)            = {mean:.1?} ({sd:.1?})");
+    // The fitted controls from the same true heel strikes: the ensemble the data came from.
+    let (fit_mean, fit_sd) = per_trial(&outcome.best_x);
+    println!("peaks fit per trial (true heel strikes), mean (SD) = {fit_mean:.1?} ({fit_sd:.1?})");
     let (knee_rms, cop_rms) = differences(&model, &fit_t, &truth_t);
     println!("RMS fit - truth: knee loads [fx, fy (drawer), fz N; mx, my (varus), mz (internal) N m] = {knee_rms:.1?}");
     println!("RMS fit - truth: centre of pressure x, y (mm), free moment (N m) = {cop_rms:.1?}");
     println!("best x = {:?}", outcome.best_x);
     assert!(fit_j < 9600.0, "J = {fit_j}");
+    // Like for like: the data are ten trials from ten heel strikes, so the truth's peaks are
+    // the mean of its ten trials' peaks, and the fit's are those of the fitted controls from
+    // the same heel strikes. (From the mean heel strike alone the truth's internal-rotation
+    // peak, 11.5 N m, lies a standard deviation below its trials' mean of 17.2: the peak of
+    // the mean is not the mean of the peaks, and that comparison is printed above.)
     for k in 0..3 {
         assert!(
-            (pf[k] - pt[k]).abs() <= 0.15 * pt[k].abs(),
-            "peak {k}: fit {} vs truth {}",
-            pf[k],
-            pt[k]
+            (fit_mean[k] - mean[k]).abs() <= 0.15 * mean[k].abs(),
+            "peak {k}: fit {} vs truth {} (means over the trials' heel strikes)",
+            fit_mean[k],
+            mean[k]
         );
     }
 }

@@ -377,6 +377,16 @@ pub(crate) fn register_font() -> Result<(), String> {
 
 pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
+/// Padding of a y axis over data in [lo, hi]. A constant series (a locked coordinate) gets
+/// a readable range instead of one so narrow that every tick shows the same rounded value.
+fn axis_padding(lo: f64, hi: f64) -> f64 {
+    if hi - lo <= 1e-9 * (1.0 + hi.abs()) {
+        0.5f64.max(0.05 * hi.abs())
+    } else {
+        ((hi - lo) * 0.08).max(1e-3)
+    }
+}
+
 /// One panel: lines over time (ms) with a caption, axis labels and a legend.
 pub(crate) fn panel(
     area: &Area<'_>,
@@ -402,7 +412,7 @@ pub(crate) fn panel(
     if !lo.is_finite() {
         (lo, hi) = (-1.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.08).max(1e-3);
+    let pad = axis_padding(lo, hi);
     let span = hi - lo + 2.0 * pad;
     let (t0, t1) = (
         t_ms.first().copied().unwrap_or(0.0),
@@ -883,4 +893,24 @@ struct NoOp;
 impl stance_generated::Visitor for NoOp {
     type Output = ();
     fn visit<D: Dynamics>(self, _: &D) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::axis_padding;
+
+    /// Regression: the locked subtalar's constant 2.98 deg was drawn on a 0.002 deg axis
+    /// whose one-decimal tick labels all read "3.0".
+    #[test]
+    fn constant_series_gets_a_readable_axis() {
+        let pad = axis_padding(2.976, 2.976);
+        let ticks: Vec<String> = (0..=4)
+            .map(|k| format!("{:.1}", 2.976 - pad + k as f64 * pad / 2.0))
+            .collect();
+        let mut distinct = ticks.clone();
+        distinct.dedup();
+        assert_eq!(distinct.len(), ticks.len(), "{ticks:?}");
+        // Varying data keep their tight 8 % margin.
+        assert!((axis_padding(-20.0, 40.0) - 4.8).abs() < 1e-12);
+    }
 }
