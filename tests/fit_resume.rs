@@ -115,6 +115,21 @@ fn resume_refuses_other_options_or_inputs() {
     }
     ok(run(&out, "40", &["--resume"]));
     ok(run(&out, "80", &["--resume"]));
+
+    // An edited model file is another problem, even under the same path.
+    let edited = out.with_extension("model");
+    std::fs::create_dir_all(&edited).unwrap();
+    let model = edited.join("model.yaml");
+    let reference = concat!(env!("CARGO_MANIFEST_DIR"), "/model/mclean2003.yaml");
+    std::fs::copy(reference, &model).unwrap();
+    let m = model.to_str().unwrap();
+    ok(run(&edited.join("fit"), "40", &["--model", m]));
+    let text = std::fs::read_to_string(&model).unwrap();
+    std::fs::write(&model, text + "# edited\n").unwrap();
+    let o = run(&edited.join("fit"), "40", &["--model", m, "--resume"]);
+    assert!(!o.status.success(), "an edited model was accepted");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("other inputs"));
+    let _ = std::fs::remove_dir_all(edited);
     ok(run(&whole, "80", &[]));
     assert_eq!(best(&out), best(&whole));
     let _ = std::fs::remove_dir_all(out);

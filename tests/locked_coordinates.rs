@@ -166,3 +166,49 @@ fn locked_subtalar_stays_at_its_heel_strike_angle_with_either_method() {
         assert_eq!(locked.len(), free.len());
     }
 }
+
+/// On the full model (many free coordinates, so the compacted free block and its
+/// triangle are exercised): the locked accelerations satisfy the free coordinates'
+/// equations of motion, (M qdd_locked)_F = (M qdd_free)_F, with qdd_L = 0.
+#[test]
+fn locked_accelerations_satisfy_the_free_equations_of_motion() {
+    let (model, heel, cfg) =
+        load_inputs(&default_model(), &default_controls(), &default_initial()).unwrap();
+    let d = Folded;
+    let nq = model.nq();
+    let locked: Vec<usize> = ["subtalar_inversion", "hip_adduction"]
+        .iter()
+        .map(|n| model.coordinate_index(n).unwrap())
+        .collect();
+    let mut rhs = Rhs::new(&model, &d);
+    let mut y = vec![0.0; rhs.state_len()];
+    stance_runtime::simulate::initial_state(&mut rhs, &cfg, &heel.q, &heel.u, &mut y).unwrap();
+    // Speeds of the locked coordinates are zero in a locked run; give the free ones a push.
+    for (k, u) in y[nq..2 * nq].iter_mut().enumerate() {
+        if locked.contains(&k) {
+            *u = 0.0;
+        } else {
+            *u += 0.1 * (k as f64 - 8.0);
+        }
+    }
+    let free = locked_rhs(&model, &d, &y, vec![]);
+    let held = locked_rhs(&model, &d, &y, locked.clone());
+    let mut ws = d.workspace();
+    let mut m = vec![0.0; nq * nq];
+    d.mass_matrix(&mut ws, &y[..nq], &mut m);
+    let force = |qdd: &[f64], i: usize| -> f64 { (0..nq).map(|j| m[i * nq + j] * qdd[j]).sum() };
+    for i in 0..nq {
+        if locked.contains(&i) {
+            assert_eq!(held[nq + i], 0.0);
+            continue;
+        }
+        let (a, b) = (force(&held[nq..2 * nq], i), force(&free[nq..2 * nq], i));
+        assert!(
+            (a - b).abs() < 1e-9 * (1.0 + b.abs()),
+            "row {i}: {a} vs {b}"
+        );
+    }
+    // And the lock changes the free accelerations (the test sees a lock that did nothing).
+    let moved = (0..nq).any(|i| !locked.contains(&i) && (held[nq + i] - free[nq + i]).abs() > 1e-3);
+    assert!(moved);
+}

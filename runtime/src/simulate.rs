@@ -354,6 +354,19 @@ impl<'m, D: Dynamics> Rhs<'m, D> {
     }
 }
 
+/// Zeroes the speeds `u` of the locked coordinates, which must exist.
+fn hold_still(cfg: &RunConfig, nq: usize, u: &mut [f64]) -> Result<(), SimulationError> {
+    for &c in &cfg.locked {
+        if c >= nq {
+            return Err(SimulationError::BadInitialState(format!(
+                "locked coordinate index {c} is out of range (the model has {nq} coordinates)"
+            )));
+        }
+        u[c] = 0.0;
+    }
+    Ok(())
+}
+
 /// The root prismatic coordinate along world z, which places the model vertically.
 pub fn vertical_coordinate(model: &Model) -> Option<usize> {
     model.coordinates.iter().position(|c| {
@@ -407,14 +420,7 @@ pub fn initial_state<D: Dynamics>(
             u[c] = 0.0;
         }
     }
-    for &c in &cfg.locked {
-        if c >= nq {
-            return Err(SimulationError::BadInitialState(format!(
-                "locked coordinate index {c} is out of range (the model has {nq} coordinates)"
-            )));
-        }
-        u[c] = 0.0;
-    }
+    hold_still(cfg, nq, u)?;
     if !model.contact_points.is_empty() {
         let tz = vertical_coordinate(model).ok_or(SimulationError::NoVerticalCoordinate)?;
         rhs.dynamics
@@ -555,6 +561,8 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
         out: &mut Trajectory,
     ) -> Result<(), SimulationError> {
         let n = self.y.len();
+        let nq = self.rhs.model.nq();
+        hold_still(cfg, nq, &mut self.y[nq..2 * nq])?;
         self.states.clear();
         let Simulator {
             rhs,

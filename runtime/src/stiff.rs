@@ -538,9 +538,6 @@ impl<D: Dynamics> WSolver for Bound<'_, '_, D> {
     }
 }
 
-/// Dot product with four partial sums, so the additions do not form one long
-/// dependency chain (the triangular solves are latency bound otherwise).
-#[inline(always)]
 /// In-place Cholesky factorisation `A = L L^T` of the symmetric positive definite
 /// `n x n` row-major `a` (lower triangle read and overwritten; the upper part is not
 /// touched), column by column so that every dot product runs over contiguous row
@@ -576,6 +573,9 @@ pub(crate) fn cholesky_solve(factor: &[f64], inv_pivot: &[f64], w: &mut [f64]) {
     }
 }
 
+/// Dot product with four partial sums, so the additions do not form one long
+/// dependency chain (the triangular solves are latency bound otherwise).
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);

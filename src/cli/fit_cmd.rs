@@ -71,13 +71,37 @@ pub fn speed_filter_text(hz: Option<f64>) -> String {
 /// What a fit's cost depends on besides the optimizer: resuming under other inputs would
 /// continue a search on a different problem.
 fn problem_description(opts: &FitOptions, dataset: &DatasetFile) -> String {
+    let dir = opts.dataset.parent().unwrap_or(Path::new("."));
+    let mut files = vec![
+        opts.model.clone(),
+        opts.dataset.clone(),
+        dir.join(&dataset.mapping),
+    ];
+    for t in &dataset.trials {
+        files.push(dir.join(&t.kinematics));
+        files.push(dir.join(&t.grf));
+    }
+    let contents: Vec<String> = files
+        .iter()
+        .map(|f| format!("{}: {}", f.display(), content_hash(f)))
+        .collect();
     let v = json!({
         "model": opts.model.display().to_string(),
         "dataset": opts.dataset.display().to_string(),
         "speed_filter_hz": dataset.speed_filter_hz,
-        "locked_coordinates": dataset.lock,
+        "locked_coordinates": dataset.locked,
+        "file_contents_fnv1a64": contents,
     });
     serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
+}
+
+/// FNV-1a hash of a file's bytes (hex), so that an edited model or data file is noticed.
+fn content_hash(path: &Path) -> String {
+    let bytes = std::fs::read(path).unwrap_or_default();
+    let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("{h:016x}")
 }
 
 /// Refuses to resume a checkpoint made with other optimizer options (method, seed,
@@ -101,7 +125,8 @@ fn same_run(path: &Path, resumed: &Optimizer, fresh: &Optimizer) -> Result<(), S
     ))
 }
 
-/// Refuses to resume on another model, data set, speed filter or locks.
+/// Refuses to resume on another model, data set, speed filter or locks, or on edited
+/// model or data files.
 fn same_problem(path: &Path, now: &str) -> Result<(), String> {
     let before = std::fs::read_to_string(path).map_err(|e| {
         format!(
@@ -246,6 +271,13 @@ fn fit_with<D: Dynamics>(
         );
         o
     } else {
+        // A fresh fit must not leave an older fit's checkpoint for a later --resume.
+        match std::fs::remove_file(&checkpoint.path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(format!("{}: cannot remove: {e}", checkpoint.path.display()))
+            }
+            _ => {}
+        }
         write_atomic(&problem_file, &problem_text)?;
         fresh
     };

@@ -346,6 +346,18 @@ impl Optimizer {
         if *stop == Some(StopReason::MaxEvaluations) {
             *stop = None;
         }
+        // A CMA-ES run that stopped because its budget left no room for a restart restarts
+        // now, as check_stop would have done with this budget.
+        if let Optimizer::Cmaes(c) = self {
+            let restartable = matches!(
+                c.stop,
+                Some(StopReason::Degenerate | StopReason::Sigma | StopReason::Stalled)
+            );
+            if restartable && c.can_restart() {
+                c.restart();
+                c.stop = None;
+            }
+        }
     }
 }
 
@@ -811,8 +823,11 @@ impl Anneal {
         let period = (self.config.ns * self.n()) as u64;
         let left_in_period = period - self.moves % period;
         let left = self.settings.stop.max_evaluations - self.evaluations;
-        let b = (self.config.batch as u64).min(left_in_period).min(left);
-        if b == 0 {
+        let b = (self.config.batch as u64).min(left_in_period);
+        // A batch that does not fit the budget is not cut short: the batch grid, and so
+        // the moves, stay those of a run with a larger budget (see set_max_evaluations).
+        if b > left || b == 0 {
+            self.stop = Some(StopReason::MaxEvaluations);
             return;
         }
         let mut proposals: Vec<Proposal> = (0..b).map(|j| self.propose(self.moves + j)).collect();
@@ -1135,6 +1150,12 @@ impl Cmaes {
         self.restarts_done
     }
 
+    /// Whether a restart is left and its first generation fits the budget.
+    fn can_restart(&self) -> bool {
+        self.restarts_done < self.config.restarts
+            && self.evaluations + 2 * self.lambda as u64 <= self.settings.stop.max_evaluations
+    }
+
     /// A fresh distribution at the best point with sigma0 and twice the population.
     fn restart(&mut self) {
         let n = self.mean.len();
@@ -1254,7 +1275,9 @@ impl Cmaes {
         let stop = &self.settings.stop;
         // A restart's stall window is as many generations as the first run's.
         let window = Stopping {
-            stall_evaluations: stop.stall_evaluations << self.restarts_done,
+            stall_evaluations: stop
+                .stall_evaluations
+                .saturating_mul(1u64 << self.restarts_done.min(63)),
             ..stop.clone()
         };
         let stalled = self.stall.update(self.evaluations, self.best_f, &window);
@@ -1278,10 +1301,7 @@ impl Cmaes {
             self.stop,
             Some(StopReason::Degenerate | StopReason::Sigma | StopReason::Stalled)
         );
-        if restartable
-            && self.restarts_done < self.config.restarts
-            && self.evaluations + 2 * self.lambda as u64 <= stop.max_evaluations
-        {
+        if restartable && self.can_restart() {
             self.restart();
             self.stop = None;
         }
@@ -1847,6 +1867,43 @@ mod tests {
                 .unwrap();
             assert_eq!(end_a, end_b);
             let _ = std::fs::remove_file(path);
+        }
+    }
+
+    /// A finished run given a larger budget goes on exactly as a run given that budget
+    /// from the start: annealing keeps its batch grid, CMA-ES makes the restart the old
+    /// budget had no room for.
+    #[test]
+    fn a_larger_budget_continues_as_a_fresh_run_with_it() {
+        let objective = parallel(rastrigin);
+        let methods = [
+            Method::Anneal(AnnealConfig::quick()),
+            Method::Cmaes(CmaesConfig {
+                restarts: 4,
+                ..CmaesConfig::default()
+            }),
+        ];
+        for method in methods {
+            // At 3,252 CMA-ES stalls with no room left for its restart.
+            for small in [997, 2_345, 3_252, 4_100] {
+                let mut s = settings(6, -5.12, 5.12, 3.3, 4);
+                s.stop = Stopping {
+                    max_evaluations: small,
+                    stall_evaluations: 600,
+                    ..Stopping::default()
+                };
+                let mut extended = Optimizer::new(s.clone(), method.clone()).unwrap();
+                extended.run(&objective, None, |_| {}).unwrap();
+                assert!(extended.evaluations() <= small);
+                extended.set_max_evaluations(12_000);
+                let end = extended.run(&objective, None, |_| {}).unwrap();
+                s.stop.max_evaluations = 12_000;
+                let fresh = Optimizer::new(s, method.clone())
+                    .unwrap()
+                    .run(&objective, None, |_| {})
+                    .unwrap();
+                assert_eq!(end, fresh, "{method:?} from {small}");
+            }
         }
     }
 
