@@ -112,9 +112,9 @@ enum Command {
         #[arg(long)]
         population: Option<usize>,
         /// CMA-ES restarts after a run stalls or converges, each from the best point so far
-        /// with twice the population (IPOP); default none (they did not help the bundled fit).
-        #[arg(long, default_value_t = stance::cli::fit_cmd::DEFAULT_RESTARTS)]
-        restarts: u32,
+        /// with twice the population (IPOP); default 0 (they did not help the bundled fit).
+        #[arg(long)]
+        restarts: Option<u32>,
         #[arg(long)]
         out: Option<PathBuf>,
         /// Continue from OUT/checkpoint.json.
@@ -333,7 +333,7 @@ fn main() -> ExitCode {
                 quiet: false,
                 speed_filter_hz: None,
                 population: None,
-                restarts: stance::cli::fit_cmd::DEFAULT_RESTARTS,
+                restarts: None,
             };
             stance::cli::fit_cmd::run(&opts)
                 .and_then(|fit| {

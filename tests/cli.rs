@@ -186,8 +186,8 @@ fn scale_writes_a_valid_model_of_the_new_subject() {
     assert!(!o.status.success() && stderr(&o).contains("mass"));
 }
 
-/// `--population` sizes CMA-ES generations only: too small or with annealing it is refused
-/// before any simulation, and nothing is written.
+/// `--population` sizes CMA-ES generations and `--restarts` restarts them: too small or
+/// with annealing they are refused before any simulation, and nothing is written.
 #[test]
 fn fit_refuses_a_population_it_cannot_use() {
     for (args, says) in [
@@ -195,6 +195,10 @@ fn fit_refuses_a_population_it_cannot_use() {
         (
             vec!["--method", "anneal", "--population", "20"],
             "is for --method cmaes",
+        ),
+        (
+            vec!["--method", "anneal", "--restarts", "2"],
+            "--restarts is for --method cmaes",
         ),
     ] {
         let out = temp_dir("fit_population");

@@ -39,8 +39,8 @@ pub struct FitOptions {
     pub speed_filter_hz: Option<f64>,
     /// `--population`: CMA-ES offspring per generation (None: 4 + 3 ln n).
     pub population: Option<usize>,
-    /// `--restarts`: CMA-ES restarts (see [`CmaesConfig::restarts`]).
-    pub restarts: u32,
+    /// `--restarts`: CMA-ES restarts (see [`CmaesConfig::restarts`]; None: the default).
+    pub restarts: Option<u32>,
 }
 
 /// CMA-ES restarts of `stance fit` unless asked otherwise: none. On the bundled fit
@@ -171,21 +171,24 @@ impl<D: Dynamics> Objective for SimObjective<'_, '_, D> {
     }
 }
 
-fn method(name: &str, population: Option<usize>, restarts: u32) -> Result<Method, String> {
-    match (name, population) {
-        ("anneal", None) => Ok(Method::Anneal(AnnealConfig::quick())),
-        ("anneal", Some(_)) => {
+fn method(name: &str, population: Option<usize>, restarts: Option<u32>) -> Result<Method, String> {
+    match (name, population, restarts) {
+        ("anneal", None, None) => Ok(Method::Anneal(AnnealConfig::quick())),
+        ("anneal", Some(_), _) => {
             Err("--population is for --method cmaes (annealing moves one point at a time)".into())
         }
-        ("cmaes", Some(p)) if p < 4 => Err(format!(
+        ("anneal", _, Some(_)) => {
+            Err("--restarts is for --method cmaes (annealing does not restart)".into())
+        }
+        ("cmaes", Some(p), _) if p < 4 => Err(format!(
             "--population {p}: CMA-ES needs at least 4 offspring per generation"
         )),
-        ("cmaes", lambda) => Ok(Method::Cmaes(CmaesConfig {
+        ("cmaes", lambda, restarts) => Ok(Method::Cmaes(CmaesConfig {
             lambda,
-            restarts,
+            restarts: restarts.unwrap_or(DEFAULT_RESTARTS),
             ..CmaesConfig::default()
         })),
-        (other, _) => Err(format!("unknown method '{other}': use anneal or cmaes")),
+        (other, _, _) => Err(format!("unknown method '{other}': use anneal or cmaes")),
     }
 }
 
