@@ -349,14 +349,7 @@ impl Optimizer {
         // A CMA-ES run that stopped because its budget left no room for a restart restarts
         // now, as check_stop would have done with this budget.
         if let Optimizer::Cmaes(c) = self {
-            let restartable = matches!(
-                c.stop,
-                Some(StopReason::Degenerate | StopReason::Sigma | StopReason::Stalled)
-            );
-            if restartable && c.can_restart() {
-                c.restart();
-                c.stop = None;
-            }
+            c.restart_if_due();
         }
     }
 }
@@ -1150,10 +1143,20 @@ impl Cmaes {
         self.restarts_done
     }
 
-    /// Whether a restart is left and its first generation fits the budget.
-    fn can_restart(&self) -> bool {
-        self.restarts_done < self.config.restarts
+    /// Restarts a run that stalled, converged or degenerated, if a restart is left and its
+    /// first generation fits the budget.
+    fn restart_if_due(&mut self) {
+        let restartable = matches!(
+            self.stop,
+            Some(StopReason::Degenerate | StopReason::Sigma | StopReason::Stalled)
+        );
+        if restartable
+            && self.restarts_done < self.config.restarts
             && self.evaluations + 2 * self.lambda as u64 <= self.settings.stop.max_evaluations
+        {
+            self.restart();
+            self.stop = None;
+        }
     }
 
     /// A fresh distribution at the best point with sigma0 and twice the population.
@@ -1297,14 +1300,7 @@ impl Cmaes {
         } else {
             None
         };
-        let restartable = matches!(
-            self.stop,
-            Some(StopReason::Degenerate | StopReason::Sigma | StopReason::Stalled)
-        );
-        if restartable && self.can_restart() {
-            self.restart();
-            self.stop = None;
-        }
+        self.restart_if_due();
     }
 }
 
