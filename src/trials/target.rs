@@ -388,7 +388,8 @@ pub struct DatasetFile {
     /// After [`read_dataset_with`], the cutoff used (the override when one was given).
     #[serde(default)]
     pub speed_filter_hz: Option<f64>,
-    /// Names of the coordinates to hold locked.
+    /// Names of the coordinates to hold locked; after [`read_dataset_with`], in model
+    /// order, each once.
     #[serde(default)]
     pub lock: Vec<String>,
     /// `lock` as model coordinate indices, ascending (set by [`read_dataset_with`]).
@@ -468,6 +469,13 @@ pub fn read_dataset_with(
     };
     ds.speed_filter_hz = filter.as_ref().map(|f| f.cutoff_hz);
     ds.locked = resolve_locks(model, &ds.lock, &file)?;
+    // One spelling for every record of the run (fit.json, run.json, reports): model order,
+    // each name once, so that reordering the file's list changes nothing downstream.
+    ds.lock = ds
+        .locked
+        .iter()
+        .map(|&k| model.coordinates[k].name.clone())
+        .collect();
     let dir = path.parent().unwrap_or(Path::new("."));
     let mapping = Mapping::read(&dir.join(&ds.mapping))?;
     let mut trials = vec![];
