@@ -2,7 +2,7 @@
 //! reference model, per call, for mass matrix, forward dynamics and reaction loads.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
-use stance::cli::bench::inputs;
+use stance::bench::inputs;
 use stance_generated::mclean2003::{Folded, Param, NQ, NSEGMENT};
 use stance_model::Model;
 use stance_runtime::{Dynamics, GenericDynamics};
@@ -51,7 +51,7 @@ criterion_group!(benches, dynamics);
 /// The simulation: one right-hand-side evaluation at a loaded mid-stance state, and one
 /// whole 200 ms sidestep with the default integrator (and with Dormand-Prince).
 fn simulation(c: &mut Criterion) {
-    use stance::cli::simfiles::{read_controls, read_heelstrike};
+    use stance::io::{read_controls, read_heelstrike};
     use stance_runtime::simulate::{initial_state, Method, Rhs, Simulator, Trajectory};
     let model = reference();
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));

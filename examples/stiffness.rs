@@ -4,14 +4,14 @@
 //!
 //! `cargo run --release --example stiffness`
 //!
-//! The state is the plausible heel strike of `stance::cli::bench::heel_strike`. The
+//! The state is the plausible heel strike of `stance::bench::bench_case`. The
 //! Jacobian is by central differences of `Rhs::eval` (step 1e-7 max(1, |y_i|)); the
 //! eigenvalues come from nalgebra's Schur decomposition; the states behind the largest
 //! |lambda| are read from the eigenvector (inverse iteration) and confirmed by
 //! switching physics off one part at a time (ablation) and recomputing the spectrum.
 
 use nalgebra::{linalg::Schur, Complex, DMatrix, DVector};
-use stance::cli::bench::{heel_strike, HeelStrike, SIM_TOLERANCES};
+use stance::bench::{bench_case, BenchCase, SIM_TOLERANCES};
 use stance_generated::mclean2003::Folded;
 use stance_model::Model;
 use stance_runtime::muscle::{contraction_velocity, muscle_length};
@@ -32,7 +32,7 @@ fn state_names(model: &Model) -> Vec<String> {
 }
 
 /// Full states (time, y) at the output times of one run.
-fn states(model: &Model, hs: &HeelStrike, cfg: &RunConfig) -> Vec<(f64, Vec<f64>)> {
+fn states(model: &Model, hs: &BenchCase, cfg: &RunConfig) -> Vec<(f64, Vec<f64>)> {
     let mut rhs = Rhs::new(model, &Folded);
     let mut y = vec![0.0; rhs.state_len()];
     initial_state(&mut rhs, cfg, &hs.q, &hs.u, &mut y).expect("initial state");
@@ -125,7 +125,7 @@ fn fmt(c: Complex<f64>) -> String {
 
 fn main() {
     let model = Model::load(REFERENCE).expect("reference model");
-    let hs = heel_strike(&model).expect("sample");
+    let hs = bench_case(&model).expect("sample");
     let mut cfg = hs.cfg.clone();
     cfg.tolerances = Tolerances {
         max_steps: 2_000_000,

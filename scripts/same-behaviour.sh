@@ -36,7 +36,7 @@ run_all "$base_dir/target/release/stance" "$base_dir" "$work/base"
 run_all "$root/target/release/stance" "$root" "$work/new"
 
 # Timing lines: the integration's wall-clock ms, rates and durations.
-timing='(right-hand-side calls, .* ms \(|simulations/s|samples/s|seconds|elapsed|wall|"time_s"|run time|[0-9.]+ s\b)'
+timing='(right-hand-side calls, .* ms \(|simulations/s|samples/s|seconds|per_second|elapsed|wall|"time_s"|run time|[0-9.]+ s\b)'
 status=0
 while IFS= read -r f; do
   rel=${f#"$work/base/"}

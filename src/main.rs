@@ -2,7 +2,9 @@
 //! simulate.
 
 use clap::{Parser, Subcommand};
-use stance::cli::{bench, check, dynamics_cmd, simulate_cmd};
+use stance::cli::progress::Terminal;
+use stance::cli::{bench, check, dynamics_cmd, simulate};
+use stance::{bundled, fit, validate};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -102,10 +104,10 @@ enum Command {
         seed: u64,
         /// Simulation budget (CMA-ES seeds 1-3 on the bundled data agree within 5 % by
         /// 75,000; about 9 min on 2 cores).
-        #[arg(long, default_value_t = stance::cli::fit_cmd::DEFAULT_MAX_EVALUATIONS)]
+        #[arg(long, default_value_t = fit::DEFAULT_MAX_EVALUATIONS)]
         max_evaluations: u64,
         /// Stop when the best J has not fallen 1% within this many simulations.
-        #[arg(long, default_value_t = stance::cli::fit_cmd::DEFAULT_STALL)]
+        #[arg(long, default_value_t = fit::DEFAULT_STALL)]
         stall: u64,
         /// CMA-ES offspring per generation (default 4 + 3 ln 61 = 16); larger explores more
         /// widely on this multimodal cost.
@@ -234,7 +236,7 @@ fn main() -> ExitCode {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
-    let result = match cli.command {
+    let result: Result<(), String> = match cli.command {
         Command::Check { model } => check::run(&model),
         Command::ExportUrdf { model, output } => check::export_urdf(&model, output.as_deref()),
         Command::Codegen { model, output } => check::codegen(&model, &output),
@@ -248,12 +250,13 @@ fn main() -> ExitCode {
             controls,
             initial,
             out,
-        } => simulate_cmd::run(
+        } => simulate::run(
             model.as_deref(),
             controls.as_deref(),
             initial.as_deref(),
             out.as_deref(),
-        ),
+        )
+        .map_err(String::from),
         Command::Scale {
             model,
             mass,
@@ -261,11 +264,12 @@ fn main() -> ExitCode {
             strength,
             output,
         } => stance::cli::scale_cmd::run(&model, mass, height, strength, &output),
-        Command::Synth { out, trials, seed } => stance::cli::synth_cmd::run(
-            &out.unwrap_or_else(stance::cli::synth_cmd::default_out),
-            trials,
-            seed,
-        ),
+        Command::Synth { out, trials, seed } => {
+            let out = out.unwrap_or_else(bundled::synthetic_dir);
+            stance::synth::run(&out, trials, seed)
+                .map(|()| println!("wrote {trials} SYNTHETIC trials to {}", out.display()))
+                .map_err(String::from)
+        }
         Command::Fit {
             dataset,
             model,
@@ -281,23 +285,25 @@ fn main() -> ExitCode {
             quiet,
             speed_filter_hz,
         } => {
-            let opts = stance::cli::fit_cmd::FitOptions {
-                model: model.unwrap_or_else(stance::cli::simulate_cmd::default_model),
-                dataset: dataset
-                    .unwrap_or_else(|| stance::cli::synth_cmd::default_out().join("dataset.yaml")),
-                out: out.unwrap_or_else(stance::cli::fit_cmd::default_out),
+            let opts = fit::FitOptions {
                 method,
                 seed,
                 max_evaluations,
                 stall_evaluations: stall,
                 resume,
                 checkpoint_every,
-                quiet,
                 speed_filter_hz,
                 population,
                 restarts,
+                ..fit::FitOptions::new(
+                    model.unwrap_or_else(bundled::model),
+                    dataset.unwrap_or_else(bundled::synthetic_dataset),
+                    out.unwrap_or_else(bundled::fit_out),
+                )
             };
-            stance::cli::fit_cmd::run(&opts).map(|_| ())
+            fit::run(&opts, &Terminal::new(quiet))
+                .map(|_| ())
+                .map_err(String::from)
         }
         Command::Validate {
             fit,
@@ -305,14 +311,16 @@ fn main() -> ExitCode {
             model,
             out,
             speed_filter_hz,
-        } => stance::cli::validate_cmd::run(
-            &model.unwrap_or_else(stance::cli::simulate_cmd::default_model),
-            &dataset.unwrap_or_else(|| stance::cli::synth_cmd::default_out().join("dataset.yaml")),
-            &fit.unwrap_or_else(|| stance::cli::fit_cmd::default_out().join("fit.json")),
+        } => validate::run(
+            &model.unwrap_or_else(bundled::model),
+            &dataset.unwrap_or_else(bundled::synthetic_dataset),
+            &fit.unwrap_or_else(|| bundled::fit_out().join("fit.json")),
             &out.unwrap_or_else(|| PathBuf::from("results/validate")),
             speed_filter_hz,
+            &Terminal::new(false),
         )
-        .map(|_| ()),
+        .map(|_| ())
+        .map_err(String::from),
         Command::Pipeline {
             max_evaluations,
             method,
@@ -320,32 +328,27 @@ fn main() -> ExitCode {
             out,
         } => {
             let out = out.unwrap_or_else(|| PathBuf::from("results"));
-            let opts = stance::cli::fit_cmd::FitOptions {
-                model: stance::cli::simulate_cmd::default_model(),
-                dataset: stance::cli::synth_cmd::default_out().join("dataset.yaml"),
-                out: out.join("fit"),
+            let opts = fit::FitOptions {
                 method,
                 seed,
                 max_evaluations,
                 stall_evaluations: 3_000,
-                resume: false,
-                checkpoint_every: 500,
-                quiet: false,
-                speed_filter_hz: None,
-                population: None,
-                restarts: None,
+                ..fit::FitOptions::new(bundled::model(), bundled::synthetic_dataset(), out.join("fit"))
             };
-            stance::cli::fit_cmd::run(&opts)
+            let terminal = Terminal::new(false);
+            fit::run(&opts, &terminal)
                 .and_then(|fit| {
-                    stance::cli::validate_cmd::run(
+                    validate::run(
                         &opts.model,
                         &opts.dataset,
                         &fit,
                         &out.join("validate"),
                         opts.speed_filter_hz,
+                        &terminal,
                     )
                 })
                 .map(|report| println!("report: {}", report.display()))
+                .map_err(String::from)
         }
         Command::Montecarlo {
             n,
@@ -364,11 +367,11 @@ fn main() -> ExitCode {
             chunk,
             speed_filter_hz,
         } => {
-            use stance::cli::montecarlo_cmd::{self as mc, MonteCarloOptions};
+            use stance::montecarlo::{self as mc, MonteCarloOptions};
             let defaults = MonteCarloOptions::default();
             let shard = shard
                 .as_deref()
-                .map(stance::montecarlo::Shard::parse)
+                .map(mc::Shard::parse)
                 .transpose()
                 .map(|s| s.unwrap_or(defaults.shard));
             shard.and_then(|shard| {
@@ -384,20 +387,21 @@ fn main() -> ExitCode {
                     threads,
                     sd_scale,
                     fail_samples: fail_sample,
-                    quiet,
                     chunk,
                     speed_filter_hz,
                 };
                 match slurm_script {
                     Some(shards) => mc::slurm_script(&opts, shards, threads.unwrap_or(8))
                         .map(|script| print!("{script}")),
-                    None => mc::run(&opts).map(|_| ()),
+                    None => mc::run(&opts, &Terminal::new(quiet))
+                        .map(|_| ())
+                        .map_err(String::from),
                 }
             })
         }
-        Command::Merge { out, shards } => {
-            stance::cli::montecarlo_cmd::merge(&out, &shards).map(|_| ())
-        }
+        Command::Merge { out, shards } => stance::montecarlo::merge(&out, &shards, &Terminal::new(false))
+            .map(|_| ())
+            .map_err(String::from),
         Command::Bench { seconds } => bench::run(seconds),
     };
     match result {

@@ -7,9 +7,10 @@
 //! default that of `stance fit`; STANCE_RECOVERY_FIT=path/to/fit.json judges a finished
 //! `stance fit` on the bundled data instead of fitting).
 
-use stance::cli::fit_cmd::generic_start;
-use stance::cli::simfiles::read_controls;
-use stance::fit::cost::{Layout, Problem};
+use stance::fit::generic_start;
+use stance::io::read_controls;
+use stance::fit::Problem;
+use stance::simulation::Layout;
 use stance::fit::optimize::{
     AnnealConfig, CmaesConfig, Method, Minimizer, Objective, Optimizer, Settings,
 };
@@ -128,12 +129,12 @@ impl Objective for Costs<'_, '_> {
         let v: Vec<f64> = batch
             .par_iter()
             .map_init(
-                || (Simulator::new(p.model, p.dynamics), Trajectory::default()),
+                || (Simulator::new(p.scenario.model, p.scenario.dynamics), Trajectory::default()),
                 |(s, t), x| {
                     let j = p.cost(s, x, t);
                     match &self.1 {
                         Some((sd, truth)) if j < 1e11 => {
-                            let c = cop(p.model, t);
+                            let c = cop(p.scenario.model, t);
                             j + c
                                 .iter()
                                 .zip(truth)
@@ -158,7 +159,7 @@ fn fit_recovers_the_synthetic_truth() {
     let evals: u64 = std::env::var("STANCE_RECOVERY_EVALS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(stance::cli::fit_cmd::DEFAULT_MAX_EVALUATIONS);
+        .unwrap_or(stance::fit::DEFAULT_MAX_EVALUATIONS);
     let seed: u64 = std::env::var("STANCE_RECOVERY_SEED")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -180,11 +181,11 @@ fn fit_recovers_the_synthetic_truth() {
     let (lo, hi) = layout.bounds();
     let mut settings = Settings::new(lo, hi, generic_start(&layout), seed);
     settings.stop.max_evaluations = evals;
-    settings.stop.stall_evaluations = stance::cli::fit_cmd::DEFAULT_STALL;
+    settings.stop.stall_evaluations = stance::fit::DEFAULT_STALL;
     let restarts = std::env::var("STANCE_RECOVERY_RESTARTS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(stance::cli::fit_cmd::DEFAULT_RESTARTS);
+        .unwrap_or(stance::fit::DEFAULT_RESTARTS);
     let method = match std::env::var("STANCE_RECOVERY_METHOD").as_deref() {
         Ok("cmaes") => Method::Cmaes(CmaesConfig {
             restarts,
@@ -203,6 +204,7 @@ fn fit_recovers_the_synthetic_truth() {
         let mut sim = Simulator::new(&model, &Folded);
         let mut t = Trajectory::default();
         problem
+            .scenario
             .simulate(&mut sim, &truth, &problem.q0, &problem.u0, &mut t)
             .unwrap();
         (v.parse::<f64>().unwrap() * 1e-3, cop(&model, &t))
@@ -210,7 +212,7 @@ fn fit_recovers_the_synthetic_truth() {
     let start = std::time::Instant::now();
     let outcome = match std::env::var("STANCE_RECOVERY_FIT") {
         Ok(fit) => {
-            let best_x = stance::cli::validate_cmd::fitted_parameters(Path::new(&fit)).unwrap();
+            let best_x = stance::fit::fitted_parameters(Path::new(&fit)).unwrap();
             let mut sim = Simulator::new(&model, &Folded);
             stance::fit::optimize::Outcome {
                 best_f: problem.cost(&mut sim, &best_x, &mut Trajectory::default()),
@@ -225,6 +227,7 @@ fn fit_recovers_the_synthetic_truth() {
     let mut sim = Simulator::new(&model, &Folded);
     let (mut fit_t, mut truth_t) = (Trajectory::default(), Trajectory::default());
     problem
+        .scenario
         .simulate(
             &mut sim,
             &outcome.best_x,
@@ -234,7 +237,8 @@ fn fit_recovers_the_synthetic_truth() {
         )
         .unwrap();
     problem
-        .simulate(&mut sim, &truth, &problem.q0, &problem.u0, &mut truth_t)
+        .scenario
+            .simulate(&mut sim, &truth, &problem.q0, &problem.u0, &mut truth_t)
         .unwrap();
     let truth_j = problem.cost(&mut sim, &truth, &mut Trajectory::default());
     let fit_j = problem.cost(&mut sim, &outcome.best_x, &mut Trajectory::default());
@@ -250,7 +254,8 @@ fn fit_recovers_the_synthetic_truth() {
             .iter()
             .map(|(q, u)| {
                 let mut t = Trajectory::default();
-                problem.simulate(&mut sim, x, q, u, &mut t).unwrap();
+                problem.scenario
+            .simulate(&mut sim, x, q, u, &mut t).unwrap();
                 peaks(&t)
             })
             .collect();

@@ -1,7 +1,8 @@
 //! The real running data of Hamner & Delp (2013), subject01, imported through the
 //! OpenSim mapping: stance phases, signs, locked coordinates.
 
-use stance::trials::{read_trials, Mapping, Table, Target, MEASURED};
+use stance::io::Table;
+use stance::trials::{read_trials, Mapping, Target, MEASURED};
 use stance_model::Model;
 use std::path::PathBuf;
 

@@ -1,6 +1,7 @@
 //! Locked coordinates (`RunConfig::locked`): closed form, invariants and a full run.
 
-use stance::cli::simulate_cmd::{default_controls, default_initial, default_model, load_inputs};
+use stance::bundled;
+use stance::simulation::load_inputs;
 use stance_generated::{double_pendulum, mclean2003::Folded};
 use stance_model::Model;
 use stance_runtime::simulate::{Method, Rhs, RunConfig, Simulator, Trajectory};
@@ -116,7 +117,7 @@ fn locked_pendulum_conserves_energy_and_holds_its_angle() {
 
 fn run_with_subtalar_locked(method: Method) -> (Vec<f64>, Trajectory, Trajectory) {
     let (model, heel, cfg) =
-        load_inputs(&default_model(), &default_controls(), &default_initial()).unwrap();
+        load_inputs(&bundled::model(), &bundled::sidestep_controls(), &bundled::sidestep_heelstrike()).unwrap();
     let k = model.coordinate_index("subtalar_inversion").unwrap();
     let d = Folded;
     let mut sim = Simulator::new(&model, &d);
@@ -173,7 +174,7 @@ fn locked_subtalar_stays_at_its_heel_strike_angle_with_either_method() {
 #[test]
 fn locked_accelerations_satisfy_the_free_equations_of_motion() {
     let (model, heel, cfg) =
-        load_inputs(&default_model(), &default_controls(), &default_initial()).unwrap();
+        load_inputs(&bundled::model(), &bundled::sidestep_controls(), &bundled::sidestep_heelstrike()).unwrap();
     let d = Folded;
     let nq = model.nq();
     let locked: Vec<usize> = ["subtalar_inversion", "hip_adduction"]

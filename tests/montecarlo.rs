@@ -1,8 +1,9 @@
 //! `stance montecarlo` and `stance merge` end to end: results independent of threads,
 //! shards and interruptions; the sampler's statistics; the unperturbed run; failures.
 
-use stance::cli::simfiles::read_controls;
-use stance::fit::cost::{Layout, Problem};
+use stance::io::read_controls;
+use stance::fit::Problem;
+use stance::simulation::Layout;
 use stance::montecarlo::table::{parse_row, split_fields, Row};
 use stance::montecarlo::Sampler;
 use stance::trials::{read_dataset, Target};
@@ -403,6 +404,7 @@ fn direct_peaks<D: Dynamics>(model: &Model, d: &D) -> [f64; 6] {
     let mut sim = Simulator::new(model, d);
     let mut traj = Trajectory::default();
     problem
+        .scenario
         .simulate(
             &mut sim,
             &parameters(model),
@@ -411,7 +413,7 @@ fn direct_peaks<D: Dynamics>(model: &Model, d: &D) -> [f64; 6] {
             &mut traj,
         )
         .unwrap();
-    let p = stance::montecarlo::peaks(&traj).unwrap();
+    let p = stance::simulation::study_peaks(&traj).unwrap();
     [
         p[0].value,
         p[0].time_ms,

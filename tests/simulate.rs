@@ -1,10 +1,9 @@
 //! `stance simulate`: the bundled sidestep run is physical, the command writes readable
 //! OpenSim files and plots, and bad input files give clear errors.
 
-use stance::cli::simfiles::{read_controls, read_heelstrike};
-use stance::cli::simulate_cmd::{
-    body_weight, default_controls, default_initial, default_model, load_inputs, simulate,
-};
+use stance::bundled;
+use stance::io::{read_controls, read_heelstrike};
+use stance::simulation::{body_weight, load_inputs, simulate};
 use stance_model::Model;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -28,13 +27,13 @@ fn text(b: &[u8]) -> String {
 }
 
 fn model() -> Model {
-    Model::load(default_model()).unwrap()
+    Model::load(bundled::model()).unwrap()
 }
 
 #[test]
 fn bundled_sidestep_is_physical() {
     let (model, heel, cfg) =
-        load_inputs(&default_model(), &default_controls(), &default_initial()).unwrap();
+        load_inputs(&bundled::model(), &bundled::sidestep_controls(), &bundled::sidestep_heelstrike()).unwrap();
     let o = simulate(&model, &heel, &cfg).unwrap();
     let t = &o.traj;
     assert_eq!(o.engine, "generated");
@@ -286,7 +285,7 @@ fn cli_writes_opensim_files_csv_and_plots() {
 
 /// The bundled controls with one line replaced.
 fn controls_with(dir: &Path, from: &str, to: &str) -> PathBuf {
-    let text = std::fs::read_to_string(default_controls()).unwrap();
+    let text = std::fs::read_to_string(bundled::sidestep_controls()).unwrap();
     assert!(text.contains(from), "{from}");
     let path = dir.join("controls.yaml");
     std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
@@ -322,7 +321,7 @@ fn cli_rejects_an_unknown_group_and_a_stimulation_above_one() {
         &[file, "unknown control group 'quadriceps'", "vasti"],
     );
 
-    let text = std::fs::read_to_string(default_controls()).unwrap();
+    let text = std::fs::read_to_string(bundled::sidestep_controls()).unwrap();
     let line = text
         .lines()
         .find(|l| l.trim_start().starts_with("hamstrings:"))
@@ -362,8 +361,8 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
         std::fs::write(&p, text).unwrap();
         p
     };
-    let controls = std::fs::read_to_string(default_controls()).unwrap();
-    let heel = std::fs::read_to_string(default_initial()).unwrap();
+    let controls = std::fs::read_to_string(bundled::sidestep_controls()).unwrap();
+    let heel = std::fs::read_to_string(bundled::sidestep_heelstrike()).unwrap();
 
     let p = write(
         "nan.yaml",
@@ -441,10 +440,10 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
     );
 
     // The bundled files read back in SI units.
-    let h = read_heelstrike(&default_initial(), &model).unwrap();
+    let h = read_heelstrike(&bundled::sidestep_heelstrike(), &model).unwrap();
     let knee = model.coordinate_index("knee_extension").unwrap();
     assert!((h.q[knee] - (-20.0f64).to_radians()).abs() < 1e-12);
-    let c = read_controls(&default_controls(), &model).unwrap();
+    let c = read_controls(&bundled::sidestep_controls(), &model).unwrap();
     assert_eq!(c.controls.values.len(), model.groups.len());
     let _ = std::fs::remove_dir_all(&dir);
 }

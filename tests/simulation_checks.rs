@@ -1,9 +1,9 @@
 //! Checks of whole simulations of the reference model from a plausible heel strike
-//! (`stance::cli::bench::heel_strike`): convergence of the peak loads in the
+//! (`stance::bench::bench_case`): convergence of the peak loads in the
 //! integration tolerance, knee loads two independent ways, typed failures.
 
 use nalgebra::{Matrix3, Vector3};
-use stance::cli::bench::{heel_strike, HeelStrike, SIM_TOLERANCES};
+use stance::bench::{bench_case, BenchCase, SIM_TOLERANCES};
 use stance_codegen::formulation::{transforms, world_poses, Values};
 use stance_generated::mclean2003::Folded;
 use stance_model::Model;
@@ -20,8 +20,8 @@ fn reference() -> Model {
     .expect("reference model loads")
 }
 
-fn sample(model: &Model) -> HeelStrike {
-    heel_strike(model).expect("the reference model has the sample's coordinates")
+fn sample(model: &Model) -> BenchCase {
+    bench_case(model).expect("the reference model has the sample's coordinates")
 }
 
 /// Dormand-Prince at the given tolerances: these checks re-integrate with `Integrator`

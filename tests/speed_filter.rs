@@ -1,9 +1,9 @@
 //! The optional low-pass filter of the kinematics behind the heel-strike speeds
 //! (`speed_filter_hz`, `--speed-filter-hz`) on the bundled SYNTHETIC sidestep.
 
+use stance::io::Table;
 use stance::trials::{
-    read_dataset, read_dataset_with, read_trials, read_trials_with, Mapping, SpeedFilter, Table,
-    Trial,
+    read_dataset, read_dataset_with, read_trials, read_trials_with, Mapping, SpeedFilter, Trial,
 };
 use stance_model::{AxisKind, Model};
 use std::path::{Path, PathBuf};

@@ -6,8 +6,9 @@
 //! measurement tables (`STIFF_REPEATS` timed runs per row, default 20; `STIFF_SAMPLES`
 //! perturbed heel strikes for the robustness check, default 40).
 
-use stance::cli::simfiles::HeelStrike;
-use stance::cli::simulate_cmd::{default_controls, default_initial, default_model, load_inputs};
+use stance::io::HeelStrike;
+use stance::bundled;
+use stance::simulation::load_inputs;
 use stance_generated::mclean2003::Param;
 use stance_model::Model;
 use stance_runtime::rosenbrock::Rosenbrock;
@@ -43,7 +44,7 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 fn inputs() -> (Model, HeelStrike, RunConfig) {
-    load_inputs(&default_model(), &default_controls(), &default_initial()).unwrap()
+    load_inputs(&bundled::model(), &bundled::sidestep_controls(), &bundled::sidestep_heelstrike()).unwrap()
 }
 
 const PEAK_NAMES: [&str; 4] = [

@@ -59,7 +59,7 @@ fn synthetic_data_looks_like_a_sidestep() {
 /// reader accepts. The whole file must parse, with the variability the generator used.
 #[test]
 fn truth_yaml_is_yaml_with_the_generators_variability() {
-    use stance::cli::synth_cmd::VARIABILITY;
+    use stance::synth::VARIABILITY;
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/synthetic_sidestep/truth.yaml");
     let text = std::fs::read_to_string(&path).unwrap();
     let v: serde_yaml::Value =

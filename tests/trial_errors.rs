@@ -1,6 +1,7 @@
 //! Bad measured data gives a clear error naming the file and what is wrong.
 
-use stance::trials::{read_trials, Mapping, Table};
+use stance::io::Table;
+use stance::trials::{read_trials, Mapping};
 use stance_model::Model;
 use std::path::Path;
 

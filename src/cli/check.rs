@@ -1,23 +1,11 @@
 //! `stance check`, `stance export-urdf` and `stance codegen`.
 
-use crate::cli::output::write_atomic;
-use stance_model::{AxisKind, Model, SegmentKind};
+use crate::io::write_atomic;
+use crate::load_model as load;
+use stance_model::{AxisKind, SegmentKind};
 use std::path::Path;
 
-/// Loads a YAML model file, or a URDF skeleton when the file ends in `.urdf`.
-pub fn load(path: &Path) -> Result<Model, String> {
-    if path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("urdf"))
-    {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        return stance_model::urdf::from_urdf(&text, &path.display().to_string())
-            .map_err(|e| e.to_string());
-    }
-    Model::load(path).map_err(|e| e.to_string())
-}
-
+/// `stance check`: loads the model and prints what it holds.
 pub fn run(path: &Path) -> Result<(), String> {
     let m = load(path)?;
     let s = m.sizes();
@@ -109,7 +97,7 @@ pub fn run(path: &Path) -> Result<(), String> {
 pub fn export_urdf(path: &Path, output: Option<&Path>) -> Result<(), String> {
     let urdf = stance_model::urdf::to_urdf(&load(path)?);
     match output {
-        Some(out) => write_atomic(out, &urdf),
+        Some(out) => Ok(write_atomic(out, &urdf)?),
         None => {
             print!("{urdf}");
             Ok(())

@@ -1,6 +1,6 @@
 //! `stance dynamics`: one state in, mass matrix, bias, accelerations and reaction loads out, as JSON.
 
-use crate::cli::check::load;
+use crate::load_model as load;
 use serde_json::{json, Map, Value};
 use stance_model::Model;
 use stance_runtime::{Dynamics, GenericDynamics};

@@ -1,13 +1,9 @@
-//! One module per group of `stance` subcommands.
+//! The command line's side of each subcommand: it calls the library and prints. Argument
+//! parsing is in `main.rs`.
 
 pub mod bench;
 pub mod check;
 pub mod dynamics_cmd;
-pub mod fit_cmd;
-pub mod montecarlo_cmd;
-pub mod output;
+pub mod progress;
 pub mod scale_cmd;
-pub mod simfiles;
-pub mod simulate_cmd;
-pub mod synth_cmd;
-pub mod validate_cmd;
+pub mod simulate;

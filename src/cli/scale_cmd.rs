@@ -1,6 +1,6 @@
 //! `stance scale`: the model scaled to a new subject's mass and height (law in model::scale).
 
-use crate::cli::output::write_atomic;
+use crate::io::write_atomic;
 use std::path::Path;
 
 /// Writes `model` scaled to `mass_kg` and `height_m`, every Fmax then times `strength`.
@@ -11,7 +11,7 @@ pub fn run(
     strength: f64,
     output: &Path,
 ) -> Result<(), String> {
-    let m = crate::cli::check::load(model)?;
+    let m = crate::load_model(model)?;
     let mut scaled = stance_model::scale::scale(&m.file, &m.source, mass_kg, height_m)
         .map_err(|e| e.to_string())?;
     stance_model::scale::strengthen(&mut scaled, &m.source, strength).map_err(|e| e.to_string())?;

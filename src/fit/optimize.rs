@@ -16,14 +16,14 @@
 //!   `"inf"`, which read back exactly.
 //! - An objective value of NaN counts as +inf (a failed simulation is simply bad).
 
-use std::f64::consts::TAU;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use rayon::prelude::*;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
+
+pub use crate::rng::Stream;
 
 // ------------------------------------------------------------------------------------------
 // Objective
@@ -244,11 +244,11 @@ pub trait Minimizer: Serialize + DeserializeOwned {
         self.progress().evaluations
     }
 
-    /// Writes the state as JSON to `path` atomically: to `path.tmp`, then renamed.
+    /// Writes the state as JSON to `path` atomically ([`crate::io::write_atomic`]).
     fn save(&self, path: &Path) -> Result<(), String> {
         let json = serde_json::to_string_pretty(self)
             .map_err(|e| format!("cannot serialise the optimiser state: {e}"))?;
-        write_atomic(path, &json)
+        crate::io::write_atomic(path, json).map_err(|e| e.to_string())
     }
 
     /// Reads a state written by [`Minimizer::save`].
@@ -290,23 +290,6 @@ pub trait Minimizer: Serialize + DeserializeOwned {
             }
         }
     }
-}
-
-/// Writes `contents` to `path.tmp`, flushes it to disk, then renames it to `path`, so `path`
-/// holds either the old or the new contents, whole.
-fn write_atomic(path: &Path, contents: &str) -> Result<(), String> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    let written = std::fs::File::create(&tmp).and_then(|mut file| {
-        file.write_all(contents.as_bytes())?;
-        file.sync_all()
-    });
-    written.map_err(|e| format!("{}: cannot write: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: cannot move the state into place: {e}", path.display())
-    })
 }
 
 /// The method and its settings.
@@ -399,85 +382,13 @@ const STREAM_TEMPERATURE: u64 = 1;
 const STREAM_MOVE: u64 = 2;
 const STREAM_GENERATION: u64 = 3;
 
-fn splitmix64(z: u64) -> u64 {
-    let z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    let z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    let z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// The generator of one annealing move or one CMA-ES generation: xoshiro256++ (Blackman &
-/// Vigna) seeded through SplitMix64 from (seed, stream, counter). It is defined here rather than
-/// taken from rand (whose `StdRng` may change algorithm between versions) so that a seed
-/// recorded with results, and a saved state, reproduce the run for good; seeding per move is
-/// also cheap. It implements [`rand::RngCore`] for use with rand's distributions.
-pub struct Stream([u64; 4]);
-
-impl Stream {
-    pub fn new(seed: u64, stream: u64, counter: u64) -> Self {
-        let mut z = splitmix64(splitmix64(splitmix64(seed) ^ stream) ^ counter);
-        let mut s = [0; 4];
-        for word in &mut s {
-            z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            *word = splitmix64(z);
-        }
-        Stream(s)
-    }
-
-    /// Uniform in [0, 1), 53 random bits.
-    pub fn uniform(&mut self) -> f64 {
-        (self.next() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    fn next(&mut self) -> u64 {
-        let s = &mut self.0;
-        let out = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
-        let t = s[1] << 17;
-        s[2] ^= s[0];
-        s[3] ^= s[1];
-        s[1] ^= s[2];
-        s[0] ^= s[3];
-        s[2] ^= t;
-        s[3] = s[3].rotate_left(45);
-        out
-    }
-}
-
-impl rand::RngCore for Stream {
-    fn next_u32(&mut self) -> u32 {
-        (self.next() >> 32) as u32
-    }
-    fn next_u64(&mut self) -> u64 {
-        self.next()
-    }
-    fn fill_bytes(&mut self, dest: &mut [u8]) {
-        for chunk in dest.chunks_mut(8) {
-            let bytes = self.next().to_le_bytes();
-            chunk.copy_from_slice(&bytes[..chunk.len()]);
-        }
-    }
-    fn try_fill_bytes(&mut self, dest: &mut [u8]) -> Result<(), rand::Error> {
-        self.fill_bytes(dest);
-        Ok(())
-    }
-}
-
 fn rng_for(seed: u64, stream: u64, counter: u64) -> Stream {
     Stream::new(seed, stream, counter)
 }
 
 /// `n` standard normal numbers (Box-Muller).
 fn normals(rng: &mut Stream, n: usize) -> Vec<f64> {
-    let mut out = Vec::with_capacity(n + 1);
-    while out.len() < n {
-        let u1 = 1.0 - rng.uniform(); // (0, 1]
-        let u2 = rng.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        out.push(r * (TAU * u2).cos());
-        out.push(r * (TAU * u2).sin());
-    }
-    out.truncate(n);
-    out
+    rng.normals(n)
 }
 
 /// When the best value last fell enough (see [`Stopping`]).
@@ -1517,20 +1428,6 @@ mod tests {
     }
 
     #[test]
-    fn stream_is_xoshiro256plusplus() {
-        let mut s = Stream([1, 2, 3, 4]);
-        assert_eq!(s.next(), 41_943_041);
-        assert_eq!(s.next(), 58_720_359);
-        let mut a = Stream::new(7, STREAM_MOVE, 3);
-        let mut b = Stream::new(7, STREAM_MOVE, 3);
-        let mut c = Stream::new(7, STREAM_MOVE, 4);
-        let (x, y, z) = (a.uniform(), b.uniform(), c.uniform());
-        assert_eq!(x.to_bits(), y.to_bits());
-        assert_ne!(x.to_bits(), z.to_bits());
-        assert!((0.0..1.0).contains(&x));
-    }
-
-    #[test]
     fn exact_floats_survive_json() {
         #[derive(Serialize, Deserialize)]
         struct Wrap(#[serde(with = "exact::vec")] Vec<f64>);
@@ -1548,9 +1445,9 @@ mod tests {
             f64::NAN,
         ];
         let mut rng = Stream::new(1, 99, 0);
-        values.extend((0..20_000).map(|_| f64::from_bits(rng.next())));
+        values.extend((0..20_000).map(|_| f64::from_bits(rng.next_u64())));
         values
-            .extend((0..20_000).map(|_| rng.uniform() * 10f64.powi((rng.next() % 40) as i32 - 20)));
+            .extend((0..20_000).map(|_| rng.uniform() * 10f64.powi((rng.next_u64() % 40) as i32 - 20)));
         let text = json(&Wrap(values.clone()));
         let back: Wrap = serde_json::from_str(&text).unwrap();
         for (a, b) in values.iter().zip(&back.0) {
@@ -1780,9 +1677,7 @@ mod tests {
                 assert!(b.step(&objective));
             }
             b.save(&path_b).unwrap();
-            let mut tmp = path_b.clone().into_os_string();
-            tmp.push(".tmp");
-            assert!(!Path::new(&tmp).exists());
+            assert!(!crate::io::temp_path(&path_b).exists());
             let half = json(&b);
             drop(b);
             let mut resumed = resume(&path_b).unwrap();

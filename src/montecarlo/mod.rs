@@ -3,31 +3,30 @@
 //! the peak anterior drawer force, valgus moment and internal rotation moment.
 //!
 //! Determinism: sample `i` draws its perturbation from a generator seeded by the run
-//! seed and `i` only ([`rng::SampleRng::for_sample`]), and every sample is simulated
+//! seed and `i` only ([`crate::rng::SampleRng::for_sample`]), and every sample is simulated
 //! from scratch, so a sample's row does not depend on the thread count, the order in
 //! which samples run, or the shards a run is split into. Rows are written in index
 //! order, chunk by chunk.
 
+pub mod merge;
 pub mod report;
-pub mod rng;
+pub mod run;
 pub mod sampler;
+pub mod slurm;
 pub mod table;
 
+pub use merge::merge;
+pub use run::{run, MonteCarloOptions};
 pub use sampler::{Perturbed, Sampler};
-pub use table::{Config, Manifest, PeakValue, SampleOutcome, SampleResult, Shard};
+pub use slurm::slurm_script;
+pub use table::{differences, Config, Manifest, SampleOutcome, SampleResult, Shard};
 
-use crate::cli::validate_cmd::knee_peaks;
-use crate::fit::cost::Problem;
+use crate::simulation::study_peaks;
+use crate::simulation::Scenario;
 use rayon::prelude::*;
 use stance_runtime::simulate::{SimulationError, Simulator, Trajectory};
 use stance_runtime::Dynamics;
 use std::panic::AssertUnwindSafe;
-
-/// Knee-load columns of `Trajectory::knee`: anterior drawer force (+anterior), the
-/// varus moment (+varus, so valgus is its negative) and the internal rotation moment.
-pub const KNEE_DRAWER: usize = 1;
-pub const KNEE_VARUS: usize = 4;
-pub const KNEE_INTERNAL: usize = 5;
 
 /// Initial speed (rad/s, m/s) given to every perturbed speed of a sample named by the
 /// `fail_samples` test hook: absurd, so the simulation fails.
@@ -37,33 +36,6 @@ pub const ABSURD_SPEED: f64 = 1e200;
 /// order): at least 256, and 16 per thread.
 pub fn chunk_size(threads: usize) -> u64 {
     256.max(16 * threads as u64)
-}
-
-/// Peak anterior drawer force (max of knee y force), peak valgus moment (max of minus
-/// the varus moment) and peak internal rotation moment (max of knee z moment) with their
-/// times; `None` when the trajectory has no knee loads or a peak is not finite.
-pub fn peaks(traj: &Trajectory) -> Option<[PeakValue; 3]> {
-    if traj.is_empty() || traj.knee.len() != 6 * traj.len() {
-        return None;
-    }
-    let (drawer, _) = knee_peaks(traj, KNEE_DRAWER);
-    let (_, varus_min) = knee_peaks(traj, KNEE_VARUS);
-    let (internal, _) = knee_peaks(traj, KNEE_INTERNAL);
-    let p = [
-        PeakValue {
-            value: drawer.value,
-            time_ms: drawer.time_ms,
-        },
-        PeakValue {
-            value: -varus_min.value,
-            time_ms: varus_min.time_ms,
-        },
-        PeakValue {
-            value: internal.value,
-            time_ms: internal.time_ms,
-        },
-    ];
-    p.iter().all(|x| x.value.is_finite()).then_some(p)
 }
 
 /// The name of an enum variant from its `Debug` text (`StepLimit { .. }` -> `StepLimit`).
@@ -92,9 +64,9 @@ pub struct Worker<'a, D: Dynamics> {
     u: Vec<f64>,
 }
 
-/// A Monte Carlo study: the fitted problem, its sampler and the run's settings.
+/// A Monte Carlo study: the fitted scenario, its sampler and the run's settings.
 pub struct Study<'p, 'a, D: Dynamics> {
-    pub problem: &'p Problem<'a, D>,
+    pub scenario: &'p Scenario<'a, D>,
     pub sampler: &'p Sampler,
     /// Fitted parameters, `Layout` order.
     pub parameters: &'p [f64],
@@ -107,7 +79,7 @@ pub struct Study<'p, 'a, D: Dynamics> {
 impl<'a, D: Dynamics> Study<'_, 'a, D> {
     pub fn worker(&self) -> Worker<'a, D> {
         Worker {
-            sim: Simulator::new(self.problem.model, self.problem.dynamics),
+            sim: self.scenario.simulator(),
             traj: Trajectory::default(),
             q: vec![],
             u: vec![],
@@ -127,11 +99,11 @@ impl<'a, D: Dynamics> Study<'_, 'a, D> {
             }
         }
         let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
-            self.problem
+            self.scenario
                 .simulate(&mut w.sim, self.parameters, &w.q, &w.u, &mut w.traj)
         }));
         let outcome = match run {
-            Ok(Ok(())) => match peaks(&w.traj) {
+            Ok(Ok(())) => match study_peaks(&w.traj) {
                 Some(p) => SampleOutcome::Ok(p),
                 None => SampleOutcome::Failed {
                     kind: "NonFiniteKneeLoad".into(),

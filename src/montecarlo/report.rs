@@ -2,8 +2,8 @@
 //! counts beyond the injury thresholds, failures, histograms like the paper's Fig. 8.
 
 use super::table::{parse_row, split_fields, Manifest, Row, FIXED_COLUMNS, SAMPLES_CSV};
-use crate::cli::output::write_atomic;
-use crate::cli::simulate_cmd::{figure, register_font, temp_path, Area, COLORS};
+use crate::io::write_atomic;
+use crate::plot::{figure, Area, COLORS};
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -471,15 +471,13 @@ pub fn histogram(
 
 /// `histograms.png`: the three peak loads side by side, like the paper's Fig. 8.
 pub fn histograms(path: &Path, s: &Summary) -> Result<(), String> {
-    register_font()?;
     let tag = if s.manifest.synthetic {
         " (SYNTHETIC data)"
     } else {
         ""
     };
-    let tmp = temp_path(path);
     let title = format!("Peak knee loads of {} Monte Carlo simulations{tag}", s.ok);
-    let drawn = figure(&tmp, (1500, 500), &title, |area| {
+    figure(path, (1500, 500), &title, |area| {
         let cells = area.split_evenly((1, 3));
         for (k, l) in s.loads.iter().enumerate() {
             histogram(
@@ -493,12 +491,7 @@ pub fn histograms(path: &Path, s: &Summary) -> Result<(), String> {
             )?;
         }
         Ok(())
-    });
-    if let Err(e) = drawn {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e);
-    }
-    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+    })
 }
 
 /// Reads `dir/samples.csv` and writes `summary.md`, `percentiles.csv` and
@@ -517,8 +510,9 @@ pub fn write_report(
 }
 
 /// The report's main lines for the terminal.
-pub fn print_summary(s: &Summary, dir: &Path) {
-    println!(
+pub fn summary_lines(s: &Summary, dir: &Path) -> Vec<String> {
+    let mut lines = vec![];
+    lines.push(format!(
         "{} samples: {} simulated, {} failed{}",
         s.samples,
         s.ok,
@@ -528,16 +522,16 @@ pub fn print_summary(s: &Summary, dir: &Path) {
         } else {
             ""
         }
-    );
+    ));
     for (kind, f) in &s.failures {
-        println!(
+        lines.push(format!(
             "  failed: {kind}: {} (first: sample {}: {})",
             f.count, f.first_sample, f.example
-        );
+        ));
     }
     for l in &s.loads {
         let p = l.percentiles;
-        println!(
+        lines.push(format!(
             "  {:<30} p5 {} p50 {} p95 {} p99 {} max {} {}; beyond {} {}: {}",
             l.load.title,
             num(p[0]),
@@ -549,7 +543,8 @@ pub fn print_summary(s: &Summary, dir: &Path) {
             l.load.threshold,
             l.load.unit,
             l.beyond
-        );
+        ));
     }
-    println!("report: {}", dir.join("summary.md").display());
+    lines.push(format!("report: {}", dir.join("summary.md").display()));
+    lines
 }

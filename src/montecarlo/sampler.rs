@@ -8,7 +8,7 @@
 //! the vertical one is reset so that the lowest contact point is on the floor, the
 //! horizontal ones do not change the motion on a level floor).
 
-use super::rng::SampleRng;
+use crate::rng::SampleRng;
 use crate::trials::Trial;
 use stance_model::{AxisKind, Model};
 

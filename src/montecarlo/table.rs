@@ -3,6 +3,7 @@
 //! sample in index order, streamed to disk chunk by chunk).
 
 use super::sampler::Perturbed;
+use crate::simulation::Peak;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::fs::File;
@@ -218,24 +219,6 @@ pub fn differences(a: &Config, b: &Config, ignore_shard: bool) -> Vec<String> {
     d
 }
 
-/// FNV-1a 64 of a sequence of bytes.
-pub fn fnv1a64(bytes: impl IntoIterator<Item = u8>) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
-
-/// FNV-1a 64 of the bits of `values`, as 16 hex digits.
-pub fn hash_f64(values: &[f64]) -> String {
-    format!(
-        "{:016x}",
-        fnv1a64(values.iter().flat_map(|v| v.to_bits().to_le_bytes()))
-    )
-}
-
 /// The fixed columns of `samples.csv`, before the perturbation columns.
 pub const FIXED_COLUMNS: [&str; 10] = [
     "index",
@@ -261,18 +244,11 @@ pub fn header(vars: &[Perturbed]) -> String {
     h
 }
 
-/// A knee-load peak: value (N or N m) and its time after heel strike (ms).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PeakValue {
-    pub value: f64,
-    pub time_ms: f64,
-}
-
 /// What one sample gave.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SampleOutcome {
     /// Peak anterior drawer force, valgus moment, internal rotation moment.
-    Ok([PeakValue; 3]),
+    Ok([Peak; 3]),
     Failed {
         kind: String,
         reason: String,
@@ -345,7 +321,7 @@ pub fn split_fields(line: &str) -> Vec<String> {
 pub struct Row {
     pub index: u64,
     /// Peaks (anterior drawer, valgus, internal rotation) when the sample succeeded.
-    pub peaks: Option<[PeakValue; 3]>,
+    pub peaks: Option<[Peak; 3]>,
     pub failure_kind: String,
     pub reason: String,
 }
@@ -369,8 +345,8 @@ pub fn parse_row(line: &str, columns: usize) -> Result<Row, String> {
     };
     let peaks = match f[1].as_str() {
         "ok" => {
-            let p = |k| -> Result<PeakValue, String> {
-                Ok(PeakValue {
+            let p = |k| -> Result<Peak, String> {
+                Ok(Peak {
                     value: num(k)?,
                     time_ms: num(k + 1)?,
                 })

@@ -2,7 +2,7 @@
 //! ensemble mean and between-trial SD of the paper's 12 measured variables.
 
 use super::filter::SpeedFilter;
-use super::table::{interpolate, Table};
+use crate::io::table::{interpolate, Table};
 use serde::Deserialize;
 use stance_model::{AxisKind, Model};
 use stance_runtime::simulate::RunConfig;
@@ -314,6 +314,17 @@ pub struct Target {
 }
 
 impl Target {
+    /// The trials' mean heel-strike coordinates and speeds (`nq` each, model order).
+    pub fn mean_heel_strike(&self, nq: usize) -> (Vec<f64>, Vec<f64>) {
+        let n = self.trials.len() as f64;
+        let mean = |f: fn(&Trial) -> &Vec<f64>| -> Vec<f64> {
+            (0..nq)
+                .map(|i| self.trials.iter().map(|t| f(t)[i]).sum::<f64>() / n)
+                .collect()
+        };
+        (mean(|t| &t.q0), mean(|t| &t.u0))
+    }
+
     pub fn new(trials: Vec<Trial>) -> Result<Target, String> {
         if trials.len() < 2 {
             return Err(format!(

@@ -1,4 +1,4 @@
-//! `stance synth`: a SYNTHETIC sidestep data set made by stance itself, in the formats of
+//! A SYNTHETIC sidestep data set made by stance itself, in the formats of
 //! real data (OpenSim IK and GRF `.mot`), with the truth kept beside it.
 //!
 //! Each trial simulates the reference model from the bundled heel-strike state with
@@ -6,16 +6,15 @@
 //! controls, then adds measurement noise. The files start 20 ms before contact (ballistic
 //! flight, zero force) so that heel strike is found in them as in real data.
 
-use crate::cli::output::write_atomic;
-use crate::cli::simfiles::{read_controls, read_heelstrike};
-use crate::cli::simulate_cmd::{default_controls, default_initial, default_model};
+use crate::bundled;
+use crate::io::{read_controls, read_heelstrike, write_atomic};
 use crate::trials::Mapping;
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use stance_generated::mclean2003::Folded;
 use stance_model::{AxisKind, Model};
 use stance_runtime::simulate::{Simulator, Trajectory};
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Trial-to-trial SDs of the heel-strike state and the measurement noise.
 #[derive(Debug, Clone, Copy)]
@@ -75,19 +74,21 @@ fn gaussian(rng: &mut StdRng, sd: f64) -> f64 {
 }
 
 /// Writes `trials` synthetic trials, their truth, a data-set file and a README into `out`.
-pub fn run(out: &Path, trials: usize, seed: u64) -> Result<(), String> {
+pub fn run(out: &Path, trials: usize, seed: u64) -> crate::Result<()> {
     if trials < 2 {
-        return Err("--trials must be at least 2 (the fit needs a between-trial SD)".into());
+        return Err(crate::Error::Config(
+            "--trials must be at least 2 (the fit needs a between-trial SD)".into(),
+        ));
     }
-    let model = Model::load(default_model()).map_err(|e| e.to_string())?;
-    let heel = read_heelstrike(&default_initial(), &model)?;
-    let controls = read_controls(&default_controls(), &model)?;
+    let model = Model::load(bundled::model())?;
+    let heel = read_heelstrike(&bundled::sidestep_heelstrike(), &model)?;
+    let controls = read_controls(&bundled::sidestep_controls(), &model)?;
     let mapping = Mapping::read(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mappings/opensim_right.yaml"),
     )?;
     let mut cfg = controls.run_config(&model);
     cfg.duration = SIMULATED_S;
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(|e| crate::Error::io(out, "cannot create", e))?;
     let mut rng = StdRng::seed_from_u64(seed);
     let v = VARIABILITY;
     let mut sim = Simulator::new(&model, &Folded);
@@ -149,14 +150,15 @@ pub fn run(out: &Path, trials: usize, seed: u64) -> Result<(), String> {
             .collect::<Vec<_>>()
             .join(", ")
     ));
-    let controls_text = std::fs::read_to_string(default_controls()).map_err(|e| e.to_string())?;
+    let controls_path = bundled::sidestep_controls();
+    let controls_text = std::fs::read_to_string(&controls_path)
+        .map_err(|e| crate::Error::io(&controls_path, "cannot read", e))?;
     for line in controls_text.lines() {
         let _ = writeln!(truth, "  {line}");
     }
     write_atomic(&out.join("truth.yaml"), &truth)?;
     write_atomic(&out.join("dataset.yaml"), &dataset)?;
     write_atomic(&out.join("README.md"), &readme(trials, seed))?;
-    println!("wrote {trials} SYNTHETIC trials to {}", out.display());
     Ok(())
 }
 
@@ -277,7 +279,4 @@ fn readme(trials: usize, seed: u64) -> String {
     )
 }
 
-/// Where `stance synth` writes by default: the bundled data set.
-pub fn default_out() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("data/synthetic_sidestep")
-}
+

@@ -1,16 +1,20 @@
-//! `stance validate`: how valid a fit is, as the paper reports it: Table 3 (RMS fit/SD and
-//! prediction/SD over 200 and 100 ms), knee-load peaks with times (Fig. 7), plots like
-//! Figs. 4 and 6, and a Markdown summary in a results folder.
+//! How valid a fit is, as the paper reports it: Table 3 (RMS fit/SD and prediction/SD over
+//! 200 and 100 ms), knee-load peaks with times (Fig. 7), plots like Figs. 4 and 6, and a
+//! Markdown report in a results folder.
 
-use crate::cli::check::load;
-use crate::cli::fit_cmd::{speed_filter_flag, speed_filter_text};
-use crate::cli::output::write_atomic;
-use crate::cli::simulate_cmd::{figure, panel, register_font, temp_path, COLORS};
-use crate::fit::cost::{rms_over_sd, simulated_variables, Problem};
-use crate::trials::{read_dataset_with, DatasetFile, Target, MEASURED, SAMPLES};
+use crate::fit::problem::{rms_over_sd, simulated_variables, Problem};
+use crate::fit::run::{fit_speed_filter_note, fitted_parameters};
+use crate::io::write_atomic;
+use crate::monitor::Monitor;
+use crate::plot::{figure, panel, COLORS};
+use crate::simulation::knee_peaks;
+use crate::trials::{
+    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED,
+    SAMPLES,
+};
 use plotters::prelude::*;
 use stance_model::Model;
-use stance_runtime::simulate::{Simulator, Trajectory};
+use stance_runtime::simulate::Trajectory;
 use stance_runtime::Dynamics;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -21,42 +25,6 @@ pub struct Row {
     pub fit: f64,
     pub pred_200: f64,
     pub pred_100: f64,
-}
-
-/// A knee-load extreme: value and time (ms).
-#[derive(Debug, Clone, Copy)]
-pub struct Peak {
-    pub value: f64,
-    pub time_ms: f64,
-}
-
-/// Maximum and minimum of knee-load column `k` (layout of `Trajectory::knee`).
-pub fn knee_peaks(traj: &Trajectory, k: usize) -> (Peak, Peak) {
-    let mut max = Peak {
-        value: f64::NEG_INFINITY,
-        time_ms: 0.0,
-    };
-    let mut min = Peak {
-        value: f64::INFINITY,
-        time_ms: 0.0,
-    };
-    for s in 0..traj.len() {
-        let v = traj.knee[6 * s + k];
-        let t = traj.time[s] * 1e3;
-        if v > max.value {
-            max = Peak {
-                value: v,
-                time_ms: t,
-            };
-        }
-        if v < min.value {
-            min = Peak {
-                value: v,
-                time_ms: t,
-            };
-        }
-    }
-    (max, min)
 }
 
 /// Everything `validate` computes.
@@ -72,20 +40,21 @@ pub struct Validation {
 
 /// Table 3 and the fitted trajectory of parameters `x`.
 pub fn validate<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64]) -> Result<Validation, String> {
-    let (model, target) = (problem.model, problem.target);
-    let mut sim = Simulator::new(model, problem.dynamics);
+    let (scenario, target) = (&problem.scenario, problem.target);
+    let model = scenario.model;
+    let mut sim = scenario.simulator();
     let mut traj = Trajectory::default();
-    problem
+    scenario
         .simulate(&mut sim, x, &problem.q0, &problem.u0, &mut traj)
         .map_err(|e| format!("the fitted simulation fails: {e}"))?;
     let fitted = simulated_variables(model, &traj);
-    let cost = crate::fit::cost::cost(target, &fitted);
+    let cost = crate::fit::problem::cost(target, &fitted);
     let mut sq = vec![vec![0.0; SAMPLES]; MEASURED.len()];
     let mut n = 0.0;
     let mut failed = vec![];
     let mut pred = Trajectory::default();
     for trial in &target.trials {
-        if let Err(e) = problem.simulate(&mut sim, x, &trial.q0, &trial.u0, &mut pred) {
+        if let Err(e) = scenario.simulate(&mut sim, x, &trial.q0, &trial.u0, &mut pred) {
             failed.push(format!("{}: {e}", trial.label));
             continue;
         }
@@ -272,17 +241,14 @@ fn grid_plot(
     title: &str,
     draw_one: impl Fn(usize) -> Vec<(String, RGBColor, Vec<f64>)>,
 ) -> Result<(), String> {
-    register_font()?;
     let t_ms: Vec<f64> = (1..=SAMPLES).map(|s| s as f64).collect();
-    let tmp = temp_path(path);
-    figure(&tmp, (1800, 1500), title, |area| {
+    figure(path, (1800, 1500), title, |area| {
         for (j, cell) in area.split_evenly((4, 3)).iter().enumerate() {
             let y = format!("{} ({})", MEASURED[j], unit(j));
             panel(cell, MEASURED[j], &y, &t_ms, &draw_one(j), None)?;
         }
         Ok(())
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+    })
 }
 
 fn plots(out: &Path, target: &Target, v: &Validation, synthetic: bool) -> Result<(), String> {
@@ -345,10 +311,8 @@ fn plots(out: &Path, target: &Target, v: &Validation, synthetic: bool) -> Result
             .map(|s| v.traj.knee[6 * s + k])
             .collect::<Vec<f64>>()
     };
-    let path = out.join("knee_loads.png");
-    let tmp = temp_path(&path);
     figure(
-        &tmp,
+        &out.join("knee_loads.png"),
         (1500, 500),
         &format!("Knee loads of the fitted simulation{tag}"),
         |area| {
@@ -378,8 +342,7 @@ fn plots(out: &Path, target: &Target, v: &Validation, synthetic: bool) -> Result
                 None,
             )
         },
-    )?;
-    std::fs::rename(&tmp, &path).map_err(|e| format!("{}: {e}", path.display()))
+    )
 }
 
 fn table_csv(v: &Validation) -> String {
@@ -402,42 +365,6 @@ fn table_csv(v: &Validation) -> String {
     s
 }
 
-/// Reads the fit's parameters from its `fit.json`.
-pub fn fitted_parameters(fit: &Path) -> Result<Vec<f64>, String> {
-    let text =
-        std::fs::read_to_string(fit).map_err(|e| format!("{}: cannot read: {e}", fit.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", fit.display()))?;
-    let p = v["parameters"].as_array().ok_or_else(|| {
-        format!(
-            "{}: no 'parameters' array (is it a stance fit result?)",
-            fit.display()
-        )
-    })?;
-    p.iter()
-        .map(|x| {
-            x.as_f64()
-                .ok_or_else(|| format!("{}: a parameter is not a number", fit.display()))
-        })
-        .collect()
-}
-
-/// A note when the fit's initial speeds were filtered otherwise than `used` (a fit.json
-/// without the key predates the filter: unfiltered).
-pub fn fit_speed_filter_note(fit: &Path, used: Option<f64>) -> Option<String> {
-    let text = std::fs::read_to_string(fit).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    let theirs = v.get("speed_filter_hz").and_then(|x| x.as_f64());
-    (theirs != used).then(|| {
-        format!(
-            "note: {} was fitted with the initial speeds' low-pass filter {}, these use {}",
-            fit.display(),
-            speed_filter_text(theirs),
-            speed_filter_text(used)
-        )
-    })
-}
-
 /// Validates the fit in `fit_json` against `dataset`, writing the report into `out`;
 /// `speed_filter_hz` overrides the data set's.
 pub fn run(
@@ -446,8 +373,9 @@ pub fn run(
     fit_json: &Path,
     out: &Path,
     speed_filter_hz: Option<f64>,
-) -> Result<PathBuf, String> {
-    let model = load(model_path)?;
+    monitor: &dyn Monitor,
+) -> crate::Result<PathBuf> {
+    let model = crate::load_model(model_path)?;
     let x = fitted_parameters(fit_json)?;
     struct Go<'a>(
         &'a Model,
@@ -456,17 +384,19 @@ pub fn run(
         &'a Path,
         &'a Path,
         Option<f64>,
+        &'a dyn Monitor,
     );
     impl stance_generated::Visitor for Go<'_> {
         type Output = Result<PathBuf, String>;
         fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
-            validate_with(self.0, d, self.1, self.2, self.3, self.4, self.5)
+            validate_with(self.0, d, self.1, self.2, self.3, self.4, self.5, self.6)
         }
     }
-    let go = Go(&model, dataset, &x, fit_json, out, speed_filter_hz);
-    stance_generated::visit_or_generic(&model, go)?
+    let go = Go(&model, dataset, &x, fit_json, out, speed_filter_hz, monitor);
+    Ok(stance_generated::visit_or_generic(&model, go)??)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn validate_with<D: Dynamics>(
     model: &Model,
     dynamics: &D,
@@ -475,19 +405,20 @@ fn validate_with<D: Dynamics>(
     fit_json: &Path,
     out: &Path,
     speed_filter_hz: Option<f64>,
+    monitor: &dyn Monitor,
 ) -> Result<PathBuf, String> {
     let filter = speed_filter_flag(speed_filter_hz)?;
     let (ds, _, trials) = read_dataset_with(model, dataset, filter)?;
     if let Some(note) = fit_speed_filter_note(fit_json, ds.speed_filter_hz) {
-        println!("{note}");
+        monitor.note(&note);
     }
     let target = Target::new(trials)?;
     let problem = Problem::new(model, dynamics, &target, ds.run_config(model));
-    if x.len() != problem.layout.len() {
+    if x.len() != problem.scenario.layout.len() {
         return Err(format!(
             "the fit has {} parameters, the model needs {}",
             x.len(),
-            problem.layout.len()
+            problem.scenario.layout.len()
         ));
     }
     let v = validate(&problem, x)?;
@@ -499,11 +430,11 @@ fn validate_with<D: Dynamics>(
         &report_path,
         &report(model, &target, &v, &ds, &dataset.display().to_string()),
     )?;
-    println!(
+    monitor.note(&format!(
         "validation: J = {:.0} (limit {:.0}); report in {}",
         v.cost,
         target.validity_limit(),
         report_path.display()
-    );
+    ));
     Ok(report_path)
 }

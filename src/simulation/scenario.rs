@@ -1,7 +1,7 @@
-//! The fit: its 61 parameters (stimulation nodes and pelvis wobbling-mass values) and the
-//! paper's cost J (Eq. 7) between a simulation and the measured target.
+//! What the studies simulate: a model with its engine, the base run configuration, and the
+//! layout of the fitted parameters (stimulation nodes and wobbling-mass values) written
+//! into it. The fit, the validation and the Monte Carlo share it.
 
-use crate::trials::{Target, MEASURED, SAMPLES};
 use stance_model::Model;
 use stance_runtime::simulate::{RunConfig, SimulationError, Simulator, Trajectory, NODE_TIMES};
 use stance_runtime::Dynamics;
@@ -111,87 +111,39 @@ impl Layout {
     }
 }
 
-/// The simulated values of the measured variables at 1..200 ms, in [`MEASURED`] order.
-pub fn simulated_variables(model: &Model, traj: &Trajectory) -> Vec<Vec<f64>> {
-    let nq = model.nq();
-    let coords: Vec<Option<usize>> = MEASURED.iter().map(|m| model.coordinate_index(m)).collect();
-    (0..MEASURED.len())
-        .map(|j| {
-            (1..=SAMPLES)
-                .map(|s| match (j, coords[j]) {
-                    (0..=2, _) => traj.grf[3 * s + j],
-                    (_, Some(c)) => traj.q[nq * s + c],
-                    _ => f64::NAN,
-                })
-                .collect()
-        })
-        .collect()
-}
-
-/// J = sum over the target's variables j and samples i of ((V_ij - Vhat_ij) / SD_j)^2.
-pub fn cost(target: &Target, simulated: &[Vec<f64>]) -> f64 {
-    target
-        .variables
-        .iter()
-        .map(|&j| {
-            simulated[j]
-                .iter()
-                .zip(&target.mean[j])
-                .map(|(s, m)| ((m - s) / target.sd[j]).powi(2))
-                .sum::<f64>()
-        })
-        .sum()
-}
-
-/// RMS (fit or prediction error) / SD per variable: sqrt(mean_i ((V_ij - Vhat_ij)/SD_j)^2).
-pub fn rms_over_sd(target: &Target, simulated: &[Vec<f64>], j: usize, samples: usize) -> f64 {
-    let s: f64 = (0..samples)
-        .map(|i| ((target.mean[j][i] - simulated[j][i]) / target.sd[j]).powi(2))
-        .sum();
-    (s / samples as f64).sqrt()
-}
-
-/// The cost of a failed simulation: larger than any fit, finite so optimizers can rank it.
-pub const FAILED_COST: f64 = 1e12;
-
-/// Simulates one parameter vector from the target's mean heel-strike state.
-pub struct Problem<'a, D: Dynamics> {
+/// A model with its dynamics and the base configuration (tolerances, duration, locks) that a
+/// parameter vector is written into.
+pub struct Scenario<'a, D: Dynamics> {
     pub model: &'a Model,
     pub dynamics: &'a D,
-    pub target: &'a Target,
     pub layout: Layout,
-    /// Base configuration (tolerances, duration) the parameters are written into.
+    /// Base configuration the parameters are written into.
     pub base: RunConfig,
-    /// Mean heel-strike coordinates and speeds of the trials.
-    pub q0: Vec<f64>,
-    pub u0: Vec<f64>,
 }
 
-impl<'a, D: Dynamics> Problem<'a, D> {
-    pub fn new(
-        model: &'a Model,
-        dynamics: &'a D,
-        target: &'a Target,
-        base: RunConfig,
-    ) -> Problem<'a, D> {
-        let n = target.trials.len() as f64;
-        let mean = |f: fn(&crate::trials::Trial) -> &Vec<f64>| -> Vec<f64> {
-            (0..model.nq())
-                .map(|i| target.trials.iter().map(|t| f(t)[i]).sum::<f64>() / n)
-                .collect()
-        };
-        Problem {
+impl<'a, D: Dynamics> Scenario<'a, D> {
+    pub fn new(model: &'a Model, dynamics: &'a D, base: RunConfig) -> Scenario<'a, D> {
+        Scenario {
             model,
             dynamics,
-            target,
             layout: Layout::new(model),
             base,
-            q0: mean(|t| &t.q0),
-            u0: mean(|t| &t.u0),
         }
     }
 
-    /// Runs the simulation of `x` from (`q0`, `u0`).
+    /// A simulator of this model (one per thread).
+    pub fn simulator(&self) -> Simulator<'a, D> {
+        Simulator::new(self.model, self.dynamics)
+    }
+
+    /// The run configuration of parameters `x`.
+    pub fn config(&self, x: &[f64]) -> RunConfig {
+        let mut cfg = self.base.clone();
+        self.layout.apply(x, &mut cfg);
+        cfg
+    }
+
+    /// Simulates parameters `x` from (`q0`, `u0`) into `out`.
     pub fn simulate(
         &self,
         sim: &mut Simulator<'_, D>,
@@ -200,23 +152,6 @@ impl<'a, D: Dynamics> Problem<'a, D> {
         u0: &[f64],
         out: &mut Trajectory,
     ) -> Result<(), SimulationError> {
-        let mut cfg = self.base.clone();
-        self.layout.apply(x, &mut cfg);
-        sim.run(&cfg, q0, u0, out)
-    }
-
-    /// J of `x`; [`FAILED_COST`] when the simulation fails.
-    pub fn cost(&self, sim: &mut Simulator<'_, D>, x: &[f64], out: &mut Trajectory) -> f64 {
-        match self.simulate(sim, x, &self.q0, &self.u0, out) {
-            Ok(()) => {
-                let j = cost(self.target, &simulated_variables(self.model, out));
-                if j.is_finite() {
-                    j
-                } else {
-                    FAILED_COST
-                }
-            }
-            Err(_) => FAILED_COST,
-        }
+        sim.run(&self.config(x), q0, u0, out)
     }
 }

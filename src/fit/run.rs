@@ -1,20 +1,23 @@
-//! `stance fit`: the 61 parameters (stimulation nodes, pelvis wobbling-mass values) that
-//! make the simulation reproduce a data set's mean trial, by simulated annealing or CMA-ES,
-//! in parallel, with a progress bar, periodic checkpoints and `--resume`.
+//! A fit run: the 61 parameters (stimulation nodes, pelvis wobbling-mass values) that make
+//! the simulation reproduce a data set's mean trial, by simulated annealing or CMA-ES, in
+//! parallel, with periodic checkpoints and resume; results in `fit.json` and
+//! `controls.yaml`.
 
-use crate::cli::check::load;
-use crate::cli::output::write_atomic;
-use crate::fit::cost::{Layout, Problem};
 use crate::fit::optimize::{
     self, AnnealConfig, Checkpoint, CmaesConfig, Method, Minimizer, Objective, Optimizer, Outcome,
     Progress, Settings,
 };
-use crate::trials::{read_dataset_with, DatasetFile, SpeedFilter, Target, MEASURED, SAMPLES};
-use indicatif::{ProgressBar, ProgressStyle};
+use crate::fit::problem::{generic_start, Problem};
+use crate::io::write_atomic;
+use crate::monitor::Monitor;
+use crate::trials::{
+    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED,
+    SAMPLES,
+};
 use rayon::prelude::*;
 use serde_json::json;
 use stance_model::Model;
-use stance_runtime::simulate::{RunConfig, Simulator, Trajectory, NODE_TIMES};
+use stance_runtime::simulate::{RunConfig, Trajectory};
 use stance_runtime::Dynamics;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -34,13 +37,33 @@ pub struct FitOptions {
     pub stall_evaluations: u64,
     pub resume: bool,
     pub checkpoint_every: u64,
-    pub quiet: bool,
     /// `--speed-filter-hz`: overrides the data set's `speed_filter_hz`.
     pub speed_filter_hz: Option<f64>,
     /// `--population`: CMA-ES offspring per generation (None: 4 + 3 ln n).
     pub population: Option<usize>,
     /// `--restarts`: CMA-ES restarts (see [`CmaesConfig::restarts`]; None: the default).
     pub restarts: Option<u32>,
+}
+
+impl FitOptions {
+    /// A fit of `model` to `dataset` into `out` with the defaults of `stance fit`
+    /// (annealing, seed 1, [`DEFAULT_MAX_EVALUATIONS`], [`DEFAULT_STALL`]).
+    pub fn new(model: PathBuf, dataset: PathBuf, out: PathBuf) -> FitOptions {
+        FitOptions {
+            model,
+            dataset,
+            out,
+            method: "anneal".into(),
+            seed: 1,
+            max_evaluations: DEFAULT_MAX_EVALUATIONS,
+            stall_evaluations: DEFAULT_STALL,
+            resume: false,
+            checkpoint_every: 500,
+            speed_filter_hz: None,
+            population: None,
+            restarts: None,
+        }
+    }
 }
 
 /// CMA-ES restarts of `stance fit` unless asked otherwise: none. On the bundled fit
@@ -56,17 +79,6 @@ pub const DEFAULT_STALL: u64 = 12_000;
 /// Simulation budget of `stance fit`: CMA-ES seed 1 on the bundled data is at J 139.0
 /// after 60,000 simulations and 131.6 after 75,000 (seed 2: 131.6 after 60,000).
 pub const DEFAULT_MAX_EVALUATIONS: u64 = 75_000;
-
-/// The `--speed-filter-hz` flag of fit, validate and montecarlo, checked.
-pub fn speed_filter_flag(hz: Option<f64>) -> Result<Option<SpeedFilter>, String> {
-    hz.map(|hz| SpeedFilter::new(hz, "--speed-filter-hz"))
-        .transpose()
-}
-
-/// How a report names the initial speeds' filter ("none" when unfiltered).
-pub fn speed_filter_text(hz: Option<f64>) -> String {
-    hz.map_or("none".into(), |hz| format!("{hz} Hz"))
-}
 
 /// What a fit's cost depends on besides the optimizer: resuming under other inputs would
 /// continue a search on a different problem.
@@ -98,10 +110,7 @@ fn problem_description(opts: &FitOptions, dataset: &DatasetFile) -> String {
 /// FNV-1a hash of a file's bytes (hex), so that an edited model or data file is noticed.
 fn content_hash(path: &Path) -> String {
     let bytes = std::fs::read(path).unwrap_or_default();
-    let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    });
-    format!("{h:016x}")
+    format!("{:016x}", crate::hash::fnv1a64(bytes))
 }
 
 /// Refuses to resume a checkpoint made with other optimizer options (method, seed,
@@ -143,16 +152,6 @@ fn same_problem(path: &Path, now: &str) -> Result<(), String> {
     ))
 }
 
-/// A generic start: every stimulation 0.2, wobbling values mid-range (not the truth).
-pub fn generic_start(layout: &Layout) -> Vec<f64> {
-    let mut x = vec![0.2; NODE_TIMES.len() * layout.groups];
-    for _ in &layout.wobbling {
-        x.extend([40_000.0; 3]);
-        x.extend([500.0; 3]);
-    }
-    x
-}
-
 struct SimObjective<'p, 'a, D: Dynamics> {
     problem: &'p Problem<'a, D>,
 }
@@ -163,7 +162,7 @@ impl<D: Dynamics> Objective for SimObjective<'_, '_, D> {
         let values: Vec<f64> = batch
             .par_iter()
             .map_init(
-                || (Simulator::new(p.model, p.dynamics), Trajectory::default()),
+                || (p.scenario.simulator(), Trajectory::default()),
                 |(sim, traj), x| p.cost(sim, x, traj),
             )
             .collect();
@@ -192,19 +191,6 @@ fn method(name: &str, population: Option<usize>, restarts: Option<u32>) -> Resul
     }
 }
 
-fn progress_bar(max: u64, quiet: bool) -> ProgressBar {
-    if quiet {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(max);
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} sims {msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar
-}
-
 fn message(p: &Progress, rate: f64) -> String {
     let mut m = format!("best J {:.1}", p.best_f);
     if let Some(t) = p.temperature {
@@ -217,35 +203,37 @@ fn message(p: &Progress, rate: f64) -> String {
     m
 }
 
-/// Loads the data set and runs the fit with the generated code of the model.
-pub fn run(opts: &FitOptions) -> Result<PathBuf, String> {
-    let model = load(&opts.model)?;
-    struct Go<'a>(&'a FitOptions, &'a Model);
+/// Loads the data set and runs the fit with the generated code of the model; returns the
+/// path of `fit.json`.
+pub fn run(opts: &FitOptions, monitor: &dyn Monitor) -> crate::Result<PathBuf> {
+    let model = crate::load_model(&opts.model)?;
+    struct Go<'a>(&'a FitOptions, &'a Model, &'a dyn Monitor);
     impl stance_generated::Visitor for Go<'_> {
         type Output = Result<PathBuf, String>;
         fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
-            fit_with(self.0, self.1, d)
+            fit_with(self.0, self.1, d, self.2)
         }
     }
     if !stance_generated::is_generated(&model.name) {
-        println!(
+        monitor.note(&format!(
             "note: no generated code for model '{}'; fitting with the generic dynamics",
             model.name
-        );
+        ));
     }
-    stance_generated::visit_or_generic(&model, Go(opts, &model))?
+    Ok(stance_generated::visit_or_generic(&model, Go(opts, &model, monitor))??)
 }
 
 fn fit_with<D: Dynamics>(
     opts: &FitOptions,
     model: &Model,
     dynamics: &D,
+    monitor: &dyn Monitor,
 ) -> Result<PathBuf, String> {
     let filter = speed_filter_flag(opts.speed_filter_hz)?;
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
     let target = Target::new(trials)?;
     let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
-    let layout = problem.layout.clone();
+    let layout = problem.scenario.layout.clone();
     let (lower, upper) = layout.bounds();
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| format!("{}: cannot create: {e}", opts.out.display()))?;
@@ -267,11 +255,11 @@ fn fit_with<D: Dynamics>(
         o.set_max_evaluations(opts.max_evaluations);
         same_run(&checkpoint.path, &o, &fresh)?;
         same_problem(&problem_file, &problem_text)?;
-        println!(
+        monitor.note(&format!(
             "resuming from {} ({} simulations done)",
             checkpoint.path.display(),
             o.evaluations()
-        );
+        ));
         o
     } else {
         // A fresh fit must not leave an older fit's checkpoint for a later --resume.
@@ -289,25 +277,24 @@ fn fit_with<D: Dynamics>(
     } else {
         "measured data"
     };
-    println!("fitting {} parameters of '{}' to {} trials of {} ({}), {} variables x {SAMPLES} samples; validity limit J < {:.0}", layout.len(), model.name, target.trials.len(), opts.dataset.display(), label, target.variables.len(), target.validity_limit());
+    monitor.note(&format!("fitting {} parameters of '{}' to {} trials of {} ({}), {} variables x {SAMPLES} samples; validity limit J < {:.0}", layout.len(), model.name, target.trials.len(), opts.dataset.display(), label, target.variables.len(), target.validity_limit()));
     for (j, why) in &target.excluded {
-        println!("  left out: {}: {why}", MEASURED[*j]);
+        monitor.note(&format!("  left out: {}: {why}", MEASURED[*j]));
     }
-    println!(
+    monitor.note(&format!(
         "  initial speeds: central differences; low-pass filter: {}; locked coordinates: {}",
         speed_filter_text(dataset.speed_filter_hz),
         dataset.locked_text()
-    );
-    let bar = progress_bar(opts.max_evaluations, opts.quiet);
+    ));
     let start = Instant::now();
     let done_before = optimizer.evaluations();
+    monitor.start(opts.max_evaluations, 0, "sims");
     let objective = SimObjective { problem: &problem };
     let outcome = optimizer.run(&objective, Some(&checkpoint), |p| {
         let rate = (p.evaluations - done_before) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-        bar.set_position(p.evaluations);
-        bar.set_message(message(p, rate));
+        monitor.progress(p.evaluations, &message(p, rate));
     })?;
-    bar.finish();
+    monitor.finish();
     let seconds = start.elapsed().as_secs_f64();
     write_results(
         opts,
@@ -317,6 +304,7 @@ fn fit_with<D: Dynamics>(
         &dataset,
         seconds,
         outcome.evaluations - done_before,
+        monitor,
     )
 }
 
@@ -329,11 +317,11 @@ fn write_results<D: Dynamics>(
     dataset: &DatasetFile,
     seconds: f64,
     new_evaluations: u64,
+    monitor: &dyn Monitor,
 ) -> Result<PathBuf, String> {
     let (description, synthetic) = (&dataset.description, dataset.synthetic);
-    let layout = &problem.layout;
-    let mut cfg = problem.base.clone();
-    layout.apply(&outcome.best_x, &mut cfg);
+    let layout = &problem.scenario.layout;
+    let cfg = problem.scenario.config(&outcome.best_x);
     let limit = problem.target.validity_limit();
     let result = json!({
         "data": if synthetic { "SYNTHETIC" } else { "measured" },
@@ -364,14 +352,14 @@ fn write_results<D: Dynamics>(
         &opts.out.join("controls.yaml"),
         &controls_yaml(model, &cfg, outcome.best_f, synthetic),
     )?;
-    println!(
+    monitor.note(&format!(
         "J = {:.1} ({} the validity limit {limit:.0}) after {} simulations; {:.0} simulations/s; results in {}",
         outcome.best_f,
         if outcome.best_f < limit { "below" } else { "NOT below" },
         outcome.evaluations,
         new_evaluations as f64 / seconds.max(1e-9),
         opts.out.display()
-    );
+    ));
     Ok(fit_path)
 }
 
@@ -399,7 +387,38 @@ pub fn controls_yaml(model: &Model, cfg: &RunConfig, cost: f64, synthetic: bool)
     s
 }
 
-/// Default output folder of a fit.
-pub fn default_out() -> PathBuf {
-    Path::new("results/fit").to_path_buf()
+/// Reads the fit's parameters from its `fit.json`.
+pub fn fitted_parameters(fit: &Path) -> Result<Vec<f64>, String> {
+    let text =
+        std::fs::read_to_string(fit).map_err(|e| format!("{}: cannot read: {e}", fit.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", fit.display()))?;
+    let p = v["parameters"].as_array().ok_or_else(|| {
+        format!(
+            "{}: no 'parameters' array (is it a stance fit result?)",
+            fit.display()
+        )
+    })?;
+    p.iter()
+        .map(|x| {
+            x.as_f64()
+                .ok_or_else(|| format!("{}: a parameter is not a number", fit.display()))
+        })
+        .collect()
+}
+
+/// A note when the fit's initial speeds were filtered otherwise than `used` (a fit.json
+/// without the key predates the filter: unfiltered).
+pub fn fit_speed_filter_note(fit: &Path, used: Option<f64>) -> Option<String> {
+    let text = std::fs::read_to_string(fit).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let theirs = v.get("speed_filter_hz").and_then(|x| x.as_f64());
+    (theirs != used).then(|| {
+        format!(
+            "note: {} was fitted with the initial speeds' low-pass filter {}, these use {}",
+            fit.display(),
+            speed_filter_text(theirs),
+            speed_filter_text(used)
+        )
+    })
 }

@@ -1,0 +1,56 @@
+//! `stance simulate`: one 200 ms simulation from a heel-strike state under given controls,
+//! its result set written to a folder and its summary printed.
+
+use crate::bundled;
+use crate::simulation::{self, output};
+use std::path::{Path, PathBuf};
+
+pub fn run(
+    model_path: Option<&Path>,
+    controls: Option<&Path>,
+    initial: Option<&Path>,
+    out: Option<&Path>,
+) -> crate::Result<()> {
+    let model_path = model_path.map_or_else(bundled::model, Path::to_path_buf);
+    let controls = controls.map_or_else(bundled::sidestep_controls, Path::to_path_buf);
+    let initial = initial.map_or_else(bundled::sidestep_heelstrike, Path::to_path_buf);
+    let out = out.map_or_else(|| PathBuf::from("results/simulate"), Path::to_path_buf);
+    let (model, heel, cfg) = simulation::load_inputs(&model_path, &controls, &initial)?;
+    if let Some(note) = simulation::engine_note(&model) {
+        println!("note: {note}");
+    }
+    let o = simulation::simulate(&model, &heel, &cfg).map_err(|e| crate::Error::Simulation {
+        context: format!(
+            "simulation of model '{}' from {} with {} failed (nothing was written; try other initial speeds or controls)",
+            model.name,
+            initial.display(),
+            controls.display()
+        ),
+        source: e,
+    })?;
+    let source = output::Source {
+        model_file: &model_path,
+        initial: &initial,
+        controls: &controls,
+    };
+    let written = output::write_outputs(&out, &model, &o, &source)?;
+    println!(
+        "simulated {} ms of model '{}' from {} with {}",
+        (cfg.duration * 1000.0).round(),
+        model.name,
+        initial.display(),
+        controls.display()
+    );
+    print!("{}", simulation::summary(&model, &o));
+    if o.traj.knee.is_empty() {
+        println!("  (no knee_load frame in the model: no knee loads)");
+    }
+    println!("wrote to {}:", out.display());
+    for path in &written {
+        println!(
+            "  {}",
+            path.file_name().unwrap_or_default().to_string_lossy()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,262 @@
+//! One simulation of a stance: run it with the model's engine, derive the centre of pressure,
+//! free moment and penetration, find the knee-load peaks, and summarise it.
+
+pub mod output;
+pub mod peaks;
+pub mod scenario;
+
+pub use peaks::{knee_peaks, study_peaks, Peak, KNEE_DRAWER, KNEE_INTERNAL, KNEE_VARUS};
+pub use scenario::{Layout, Scenario};
+
+use crate::io::{read_controls, read_heelstrike, HeelStrike};
+use crate::Result;
+use stance_model::Model;
+use stance_runtime::contact::centre_of_pressure;
+use stance_runtime::simulate::{RunConfig, SimulationError, Simulator, Trajectory};
+use stance_runtime::{Dynamics, GenericDynamics, Stats};
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+/// A finished simulation with the outputs derived from it.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    pub traj: Trajectory,
+    /// Per sample: centre of pressure on the floor (world, m), zero while Fz <= 10 N.
+    pub cop: Vec<[f64; 3]>,
+    /// Per sample: vertical free moment about the centre of pressure, N m.
+    pub free_moment: Vec<f64>,
+    /// Per sample: height of the lowest contact point, m (negative: below the floor).
+    pub lowest_contact_z: Vec<f64>,
+    /// `generated` or `generic`.
+    pub engine: &'static str,
+    /// Wall-clock time of the integration, s.
+    pub seconds: f64,
+}
+
+impl Simulation {
+    pub fn stats(&self) -> Stats {
+        self.traj.stats
+    }
+}
+
+/// Simulates with any dynamics and derives centre of pressure and penetration.
+pub fn simulate_with<D: Dynamics>(
+    dynamics: &D,
+    model: &Model,
+    heel: &HeelStrike,
+    cfg: &RunConfig,
+    engine: &'static str,
+) -> Result<Simulation, SimulationError> {
+    let mut sim = Simulator::new(model, dynamics);
+    let mut traj = Trajectory::default();
+    let start = Instant::now();
+    sim.run(cfg, &heel.q, &heel.u, &mut traj)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let nq = model.nq();
+    let nc = model.contact_points.len();
+    let all: Vec<usize> = (0..nc).collect();
+    let mut ws = dynamics.workspace();
+    let (mut pos, mut vel) = (vec![0.0; 3 * nc], vec![0.0; 3 * nc]);
+    let mut out = Simulation {
+        cop: Vec::with_capacity(traj.len()),
+        free_moment: Vec::with_capacity(traj.len()),
+        lowest_contact_z: Vec::with_capacity(traj.len()),
+        traj,
+        engine,
+        seconds,
+    };
+    for k in 0..out.traj.len() {
+        let q = &out.traj.q[nq * k..nq * (k + 1)];
+        let u = &out.traj.u[nq * k..nq * (k + 1)];
+        dynamics.contact_points(&mut ws, q, u, &mut pos, &mut vel);
+        out.lowest_contact_z
+            .push(pos.chunks(3).map(|p| p[2]).fold(f64::INFINITY, f64::min));
+        let forces = &out.traj.contact_force[3 * nc * k..3 * nc * (k + 1)];
+        match centre_of_pressure(&pos, forces, &all) {
+            Some(c) if c.force[2] > 10.0 => {
+                out.cop.push(c.point);
+                out.free_moment.push(c.free_moment);
+            }
+            _ => {
+                out.cop.push([0.0; 3]);
+                out.free_moment.push(0.0);
+            }
+        }
+    }
+    Ok(out)
+}
+
+struct Run<'a> {
+    model: &'a Model,
+    heel: &'a HeelStrike,
+    cfg: &'a RunConfig,
+}
+
+impl stance_generated::Visitor for Run<'_> {
+    type Output = Result<Simulation, SimulationError>;
+    fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
+        simulate_with(d, self.model, self.heel, self.cfg, "generated")
+    }
+}
+
+/// Simulates with the generated code of the model (with this model's numbers), or with
+/// the generic dynamics when no code was generated for a model of that name or that code
+/// does not fit the file's tree (see [`engine_note`]).
+pub fn simulate(
+    model: &Model,
+    heel: &HeelStrike,
+    cfg: &RunConfig,
+) -> Result<Simulation, SimulationError> {
+    match stance_generated::visit_param(model, Run { model, heel, cfg }) {
+        Some(Ok(r)) => r,
+        _ => simulate_with(
+            &GenericDynamics::new(model.clone()),
+            model,
+            heel,
+            cfg,
+            "generic",
+        ),
+    }
+}
+/// Why [`simulate`] falls back to the generic dynamics for `model`, or `None` if it uses
+/// the generated code.
+pub fn engine_note(model: &Model) -> Option<String> {
+    match stance_generated::visit_param(model, NoOp) {
+        Some(Ok(())) => None,
+        Some(Err(e)) => Some(format!(
+            "the generated code for '{}' does not fit this file ({e}); simulating with the generic (Featherstone) dynamics",
+            model.name
+        )),
+        None => Some(format!(
+            "no generated code for a model named '{}'; simulating with the generic (Featherstone) dynamics",
+            model.name
+        )),
+    }
+}
+
+/// Visits nothing: tells whether generated code exists for a model.
+struct NoOp;
+
+impl stance_generated::Visitor for NoOp {
+    type Output = ();
+    fn visit<D: Dynamics>(self, _: &D) {}
+}
+
+/// Model, heel-strike state and run configuration read from their files.
+pub fn load_inputs(
+    model: &Path,
+    controls: &Path,
+    initial: &Path,
+) -> Result<(Model, HeelStrike, RunConfig)> {
+    let model = crate::load_model(model)?;
+    let heel = read_heelstrike(initial, &model)?;
+    let cfg = read_controls(controls, &model)?.run_config(&model);
+    Ok((model, heel, cfg))
+}
+
+/// Body weight of the model, N.
+pub fn body_weight(model: &Model) -> f64 {
+    model.segments.iter().map(|s| s.mass).sum::<f64>() * model.gravity.norm()
+}
+
+/// Index and value of the largest entry of `v`.
+pub fn peak(v: impl Iterator<Item = f64>) -> (usize, f64) {
+    v.enumerate().fold(
+        (0, f64::NEG_INFINITY),
+        |b, (i, x)| if x > b.1 { (i, x) } else { b },
+    )
+}
+
+/// Column `j` of a row-major array of rows of `width`.
+pub fn column(flat: &[f64], width: usize, j: usize) -> impl Iterator<Item = f64> + '_ {
+    flat.chunks(width).map(move |r| r[j])
+}
+
+/// Text summary of a run: GRF peak, knee flexion range, knee load peaks, statistics.
+pub fn summary(model: &Model, o: &Simulation) -> String {
+    let bw = body_weight(model);
+    let t = &o.traj.time;
+    let ms = |k: usize| t.get(k).copied().unwrap_or(0.0) * 1000.0;
+    let mut s = String::new();
+    let (k, fz) = peak(column(&o.traj.grf, 3, 2));
+    let _ = writeln!(
+        s,
+        "  vertical GRF peak   {:.2} BW ({fz:.0} N) at {:.0} ms (1 BW = {bw:.1} N)",
+        fz / bw,
+        ms(k)
+    );
+    let (kx, fx_left) = peak(column(&o.traj.grf, 3, 0).map(|x| -x));
+    let (kxp, fx_right) = peak(column(&o.traj.grf, 3, 0));
+    let dt = if t.len() > 1 { t[1] - t[0] } else { 0.0 };
+    let impulse: f64 = column(&o.traj.grf, 3, 0).sum::<f64>() * dt;
+    let _ = writeln!(
+        s,
+        "  medio-lateral GRF   peak {:.0} N towards -x (the subject's left) at {:.0} ms, peak {:.0} N towards +x at {:.0} ms, impulse {impulse:.1} N s",
+        fx_left.max(0.0),
+        ms(kx),
+        fx_right.max(0.0),
+        ms(kxp)
+    );
+    if let Some(knee) = model
+        .coordinates
+        .iter()
+        .position(|c| c.name == "knee_extension")
+    {
+        let nq = model.nq();
+        let v: Vec<f64> = column(&o.traj.q, nq, knee).map(f64::to_degrees).collect();
+        let (kmin, most) = peak(v.iter().map(|x| -x));
+        let _ = writeln!(
+            s,
+            "  knee_extension      {:.1} deg at heel strike, {:.1} deg at {:.0} ms (most flexed), {:.1} deg at {:.0} ms",
+            v.first().copied().unwrap_or(f64::NAN),
+            -most,
+            ms(kmin),
+            v.last().copied().unwrap_or(f64::NAN),
+            ms(t.len().saturating_sub(1))
+        );
+    }
+    if !o.traj.knee.is_empty() {
+        for (j, what, plus, minus, unit) in [
+            (1, "anterior drawer", "anterior", "posterior", "N"),
+            (4, "varus moment", "varus", "valgus", "N m"),
+            (5, "int. rotation", "internal", "external", "N m"),
+        ] {
+            let (kp, p) = peak(column(&o.traj.knee, 6, j));
+            let (kn, n) = peak(column(&o.traj.knee, 6, j).map(|x| -x));
+            let _ = writeln!(
+                s,
+                "  knee {what:<15} peak {plus} {p:.1} {unit} at {:.0} ms, peak {minus} {n:.1} {unit} at {:.0} ms",
+                ms(kp),
+                ms(kn)
+            );
+        }
+    }
+    let deepest = o
+        .lowest_contact_z
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    let _ = writeln!(
+        s,
+        "  deepest contact     {:.1} mm below the floor{}",
+        -deepest * 1000.0,
+        if deepest < -0.03 {
+            " (deeper than 30 mm: outside the contact model's range, the run is not physical; check the initial speeds)"
+        } else {
+            ""
+        }
+    );
+    let st = o.stats();
+    let _ = writeln!(
+        s,
+        "  integration         {} samples, {} steps, {} rejected, {} right-hand-side calls, {:.1} ms ({} dynamics)",
+        o.traj.len(),
+        st.steps,
+        st.rejected,
+        st.rhs_calls,
+        o.seconds * 1000.0,
+        o.engine
+    );
+    s
+}
