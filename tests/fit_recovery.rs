@@ -12,7 +12,7 @@ use stance::io::read_controls;
 use stance::fit::Problem;
 use stance::simulation::Layout;
 use stance::fit::optimize::{
-    AnnealConfig, CmaesConfig, Method, Minimizer, Objective, Optimizer, Settings,
+    AnnealConfig, CmaesConfig, Algorithm, Minimizer, Objective, Optimizer, Settings,
 };
 use stance::trials::{read_dataset, Target};
 use stance_generated::mclean2003::Folded;
@@ -187,11 +187,11 @@ fn fit_recovers_the_synthetic_truth() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(stance::fit::DEFAULT_RESTARTS);
     let method = match std::env::var("STANCE_RECOVERY_METHOD").as_deref() {
-        Ok("cmaes") => Method::Cmaes(CmaesConfig {
+        Ok("cmaes") => Algorithm::Cmaes(CmaesConfig {
             restarts,
             ..CmaesConfig::default()
         }),
-        Ok("anneal") | Err(_) => Method::Anneal(AnnealConfig::quick()),
+        Ok("anneal") | Err(_) => Algorithm::Anneal(AnnealConfig::quick()),
         Ok(other) => panic!("STANCE_RECOVERY_METHOD {other}: use anneal or cmaes"),
     };
     let name = format!("{method:?}")

@@ -4,7 +4,7 @@
 //! `controls.yaml`.
 
 use crate::fit::optimize::{
-    self, AnnealConfig, Checkpoint, CmaesConfig, Method, Minimizer, Objective, Optimizer, Outcome,
+    self, AnnealConfig, Checkpoint, CmaesConfig, Algorithm, Minimizer, Objective, Optimizer, Outcome,
     Progress, Settings,
 };
 use crate::fit::problem::{generic_start, Problem};
@@ -170,9 +170,9 @@ impl<D: Dynamics> Objective for SimObjective<'_, '_, D> {
     }
 }
 
-fn method(name: &str, population: Option<usize>, restarts: Option<u32>) -> Result<Method, String> {
+fn method(name: &str, population: Option<usize>, restarts: Option<u32>) -> Result<Algorithm, String> {
     match (name, population, restarts) {
-        ("anneal", None, None) => Ok(Method::Anneal(AnnealConfig::quick())),
+        ("anneal", None, None) => Ok(Algorithm::Anneal(AnnealConfig::quick())),
         ("anneal", Some(_), _) => {
             Err("--population is for --method cmaes (annealing moves one point at a time)".into())
         }
@@ -182,7 +182,7 @@ fn method(name: &str, population: Option<usize>, restarts: Option<u32>) -> Resul
         ("cmaes", Some(p), _) if p < 4 => Err(format!(
             "--population {p}: CMA-ES needs at least 4 offspring per generation"
         )),
-        ("cmaes", lambda, restarts) => Ok(Method::Cmaes(CmaesConfig {
+        ("cmaes", lambda, restarts) => Ok(Algorithm::Cmaes(CmaesConfig {
             lambda,
             restarts: restarts.unwrap_or(DEFAULT_RESTARTS),
             ..CmaesConfig::default()

@@ -25,6 +25,13 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::rng::Stream;
 
+mod anneal;
+mod cmaes;
+mod exact;
+
+pub use anneal::{Anneal, AnnealConfig, Temperature};
+pub use cmaes::{Cmaes, CmaesConfig};
+
 // ------------------------------------------------------------------------------------------
 // Objective
 
@@ -214,7 +221,7 @@ pub struct Outcome {
     pub stop: Option<StopReason>,
     /// Bounds, start, seed and stopping rules.
     pub settings: Settings,
-    pub config: Method,
+    pub config: Algorithm,
 }
 
 /// Where and how often [`Minimizer::run`] saves the state.
@@ -295,7 +302,7 @@ pub trait Minimizer: Serialize + DeserializeOwned {
 /// The method and its settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "method", rename_all = "snake_case")]
-pub enum Method {
+pub enum Algorithm {
     Anneal(AnnealConfig),
     Cmaes(CmaesConfig),
 }
@@ -310,10 +317,10 @@ pub enum Optimizer {
 }
 
 impl Optimizer {
-    pub fn new(settings: Settings, method: Method) -> Result<Self, String> {
+    pub fn new(settings: Settings, method: Algorithm) -> Result<Self, String> {
         Ok(match method {
-            Method::Anneal(config) => Optimizer::Anneal(Anneal::new(settings, config)?),
-            Method::Cmaes(config) => Optimizer::Cmaes(Cmaes::new(settings, config)?),
+            Algorithm::Anneal(config) => Optimizer::Anneal(Anneal::new(settings, config)?),
+            Algorithm::Cmaes(config) => Optimizer::Cmaes(Cmaes::new(settings, config)?),
         })
     }
 
@@ -376,20 +383,11 @@ impl Minimizer for Optimizer {
 }
 
 // ------------------------------------------------------------------------------------------
-// Random numbers
+// Random streams: one per annealing move, temperature trial or CMA-ES generation
 
 const STREAM_TEMPERATURE: u64 = 1;
 const STREAM_MOVE: u64 = 2;
 const STREAM_GENERATION: u64 = 3;
-
-fn rng_for(seed: u64, stream: u64, counter: u64) -> Stream {
-    Stream::new(seed, stream, counter)
-}
-
-/// `n` standard normal numbers (Box-Muller).
-fn normals(rng: &mut Stream, n: usize) -> Vec<f64> {
-    rng.normals(n)
-}
 
 /// When the best value last fell enough (see [`Stopping`]).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -426,949 +424,6 @@ impl StallWatch {
         let needed = (stop.stall_relative * then.abs()).max(stop.stall_absolute);
         let fallen = then - best >= needed;
         !fallen
-    }
-}
-
-// ------------------------------------------------------------------------------------------
-// Simulated annealing
-
-/// Settings of [`Anneal`]; the defaults are those of Goffe et al. (1994) and Corana et al.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct AnnealConfig {
-    /// Cycles over all parameters between step-length adjustments (NS).
-    pub ns: usize,
-    /// Step-length adjustments between temperature reductions (NT); `None`: max(100, 5 n).
-    pub nt: Option<usize>,
-    /// Temperature reduction factor (RT).
-    #[serde(with = "exact")]
-    pub rt: f64,
-    /// Step-length adjustment strength (C, the same for every parameter).
-    #[serde(with = "exact")]
-    pub c: f64,
-    /// Initial step lengths as a fraction of each parameter's range.
-    #[serde(with = "exact")]
-    pub initial_step: f64,
-    pub temperature: Temperature,
-    /// Proposals evaluated together (speculatively; see [`Anneal`]). Independent of the
-    /// thread count; the sequence of moves does not depend on it either.
-    pub batch: usize,
-    /// Stop when the temperature is below this times the initial temperature.
-    #[serde(with = "exact")]
-    pub min_temperature: f64,
-    /// At each temperature reduction continue from the best point found (as Goffe's code).
-    pub restart_from_best: bool,
-}
-
-impl Default for AnnealConfig {
-    fn default() -> Self {
-        AnnealConfig {
-            ns: 20,
-            nt: None,
-            rt: 0.85,
-            c: 2.0,
-            initial_step: 0.25,
-            temperature: Temperature::default(),
-            batch: 4,
-            min_temperature: 1e-10,
-            restart_from_best: true,
-        }
-    }
-}
-
-impl AnnealConfig {
-    /// Moves at one temperature for `n` parameters: NS * NT * n.
-    pub fn moves_per_temperature(&self, n: usize) -> u64 {
-        (self.ns * self.nt.unwrap_or((5 * n).max(100)) * n) as u64
-    }
-
-    /// A schedule for budgets of 10^4 to 10^5 evaluations. Goffe's defaults spend
-    /// NS * NT * n = 20 * 305 * 61 = 372,100 moves at each temperature for 61 parameters;
-    /// this preset adjusts the step lengths after 10 cycles and cools after every adjustment
-    /// (610 moves, about 1,300 evaluations at batch 4, per temperature for 61 parameters, so
-    /// 10^5 evaluations cool by 0.85^77 = 4e-6).
-    pub fn quick() -> Self {
-        AnnealConfig {
-            ns: 10,
-            nt: Some(1),
-            ..AnnealConfig::default()
-        }
-    }
-}
-
-/// The initial temperature.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Temperature {
-    Fixed(#[serde(with = "exact")] f64),
-    /// `factor` times the root mean square of f(x0 + perturbation) - f(x0) over `samples`
-    /// single-parameter moves from x0 with the initial step lengths (cycling through the
-    /// parameters). The samples count as evaluations; none of them becomes the current point.
-    Auto {
-        samples: usize,
-        #[serde(with = "exact")]
-        factor: f64,
-    },
-}
-
-impl Default for Temperature {
-    fn default() -> Self {
-        Temperature::Auto {
-            samples: 20,
-            factor: 1.0,
-        }
-    }
-}
-
-/// Simulated annealing with per-parameter step lengths (Corana et al. 1987; Goffe, Ferrier &
-/// Rogers 1994).
-///
-/// Move k changes parameter h = k mod n: x_h + r v_h with r uniform in [-1, 1), redrawn
-/// uniformly inside the bounds when outside; accepted when f' <= f or with probability
-/// exp(-(f' - f) / T). After NS cycles over the parameters each v_h is adjusted from its
-/// acceptance ratio (more than 0.6: v *= 1 + c (ratio - 0.6) / 0.4; less than 0.4:
-/// v /= 1 + c (0.4 - ratio) / 0.4; at most the range); after NT adjustments T *= rt.
-///
-/// Moves are evaluated speculatively in batches: the next B proposals are all drawn from the
-/// current point, evaluated together, and decided in order; at the first acceptance the rest
-/// are discarded (evaluated, counted as evaluations, but not as moves, and not considered for
-/// the best point) and the next batch starts with the move after the accepted one. Move k draws
-/// its random numbers from a generator seeded by (seed, k), so the sequence of moves is exactly
-/// that of the sequential algorithm, whatever B. A batch never crosses an adjustment.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Anneal {
-    settings: Settings,
-    config: AnnealConfig,
-    /// NT, resolved.
-    nt: usize,
-    started: bool,
-    #[serde(with = "exact::vec")]
-    x: Vec<f64>,
-    #[serde(with = "exact")]
-    f: f64,
-    #[serde(with = "exact::vec")]
-    best_x: Vec<f64>,
-    #[serde(with = "exact")]
-    best_f: f64,
-    /// Step lengths.
-    #[serde(with = "exact::vec")]
-    v: Vec<f64>,
-    #[serde(with = "exact")]
-    t0: f64,
-    #[serde(with = "exact")]
-    t: f64,
-    /// Moves decided so far.
-    moves: u64,
-    /// Accepted moves of each parameter in the current adjustment period.
-    accepted: Vec<u64>,
-    adjustments: u64,
-    #[serde(with = "exact::opt")]
-    last_ratio: Option<f64>,
-    evaluations: u64,
-    stall: StallWatch,
-    stop: Option<StopReason>,
-}
-
-struct Proposal {
-    x: Vec<f64>,
-    h: usize,
-    /// The uniform number of the Metropolis test.
-    u: f64,
-}
-
-/// x with parameter h moved by r v_h, r uniform in [-1, 1), redrawn inside the bounds if out.
-fn perturb(settings: &Settings, x: &[f64], v: &[f64], h: usize, rng: &mut Stream) -> Vec<f64> {
-    let (lo, hi) = (settings.lower[h], settings.upper[h]);
-    let r = 2.0 * rng.uniform() - 1.0;
-    let redraw = rng.uniform();
-    let mut xh = x[h] + r * v[h];
-    if !(lo..=hi).contains(&xh) {
-        xh = (lo + (hi - lo) * redraw).clamp(lo, hi);
-    }
-    let mut out = x.to_vec();
-    out[h] = xh;
-    out
-}
-
-impl Anneal {
-    pub fn new(settings: Settings, config: AnnealConfig) -> Result<Self, String> {
-        let n = settings.validate()?;
-        let c = &config;
-        if c.ns == 0 || c.nt == Some(0) || c.batch == 0 {
-            return Err("annealing: ns, nt and batch must be at least 1".into());
-        }
-        if !(c.rt > 0.0 && c.rt <= 1.0) {
-            return Err(format!("annealing: rt = {} must be in (0, 1]", c.rt));
-        }
-        if !(c.c >= 0.0 && c.c.is_finite()) {
-            return Err(format!("annealing: c = {} must be non-negative", c.c));
-        }
-        if !(c.initial_step > 0.0 && c.initial_step.is_finite()) {
-            return Err("annealing: initial_step must be positive".into());
-        }
-        match c.temperature {
-            Temperature::Fixed(t) if !(t >= 0.0 && t.is_finite()) => {
-                return Err(format!("annealing: temperature {t} must be non-negative"));
-            }
-            Temperature::Auto { factor, .. } if !(factor > 0.0 && factor.is_finite()) => {
-                return Err("annealing: the temperature factor must be positive".into());
-            }
-            _ => {}
-        }
-        let nt = c.nt.unwrap_or((5 * n).max(100));
-        let v = (0..n)
-            .map(|i| (settings.upper[i] - settings.lower[i]) * c.initial_step)
-            .collect();
-        Ok(Anneal {
-            nt,
-            started: false,
-            x: settings.x0.clone(),
-            f: f64::INFINITY,
-            best_x: settings.x0.clone(),
-            best_f: f64::INFINITY,
-            v,
-            t0: 0.0,
-            t: 0.0,
-            moves: 0,
-            accepted: vec![0; n],
-            adjustments: 0,
-            last_ratio: None,
-            evaluations: 0,
-            stall: StallWatch::default(),
-            stop: None,
-            settings,
-            config,
-        })
-    }
-
-    pub fn temperature(&self) -> f64 {
-        self.t
-    }
-    pub fn step_lengths(&self) -> &[f64] {
-        &self.v
-    }
-    /// Moves decided so far (evaluations minus discarded speculative ones and the start).
-    pub fn moves(&self) -> u64 {
-        self.moves
-    }
-    pub fn current(&self) -> (&[f64], f64) {
-        (&self.x, self.f)
-    }
-
-    fn n(&self) -> usize {
-        self.x.len()
-    }
-
-    /// Evaluates x0 and, for an automatic temperature, the sample moves.
-    fn start(&mut self, objective: &dyn Objective) {
-        let max = self.settings.stop.max_evaluations;
-        if max == 0 {
-            self.stop = Some(StopReason::MaxEvaluations);
-            return;
-        }
-        let samples = match self.config.temperature {
-            Temperature::Fixed(_) => 0,
-            Temperature::Auto { samples, .. } => samples.min((max - 1) as usize),
-        };
-        let mut batch = vec![self.settings.x0.clone()];
-        for i in 0..samples {
-            let mut rng = rng_for(self.settings.seed, STREAM_TEMPERATURE, i as u64);
-            let h = i % self.n();
-            batch.push(perturb(
-                &self.settings,
-                &self.settings.x0,
-                &self.v,
-                h,
-                &mut rng,
-            ));
-        }
-        let values = evaluate(objective, &batch);
-        self.evaluations += batch.len() as u64;
-        self.f = values[0];
-        for (x, &f) in batch.iter().zip(&values) {
-            if f < self.best_f {
-                self.best_f = f;
-                self.best_x.clone_from(x);
-            }
-        }
-        self.t0 = match self.config.temperature {
-            Temperature::Fixed(t) => t,
-            Temperature::Auto { factor, .. } => {
-                let f0 = values[0];
-                let d2: Vec<f64> = values[1..]
-                    .iter()
-                    .map(|f| (f - f0) * (f - f0))
-                    .filter(|d| d.is_finite())
-                    .collect();
-                let rms = (d2.iter().sum::<f64>() / d2.len().max(1) as f64).sqrt();
-                if rms > 0.0 && rms.is_finite() {
-                    factor * rms
-                } else if f0.is_finite() && f0 != 0.0 {
-                    factor * f0.abs()
-                } else {
-                    factor
-                }
-            }
-        };
-        self.t = self.t0;
-        self.started = true;
-    }
-
-    fn propose(&self, k: u64) -> Proposal {
-        let h = (k % self.n() as u64) as usize;
-        let mut rng = rng_for(self.settings.seed, STREAM_MOVE, k);
-        let x = perturb(&self.settings, &self.x, &self.v, h, &mut rng);
-        let u = rng.uniform();
-        Proposal { x, h, u }
-    }
-
-    /// One speculative batch of moves.
-    fn advance(&mut self, objective: &dyn Objective) {
-        let period = (self.config.ns * self.n()) as u64;
-        let left_in_period = period - self.moves % period;
-        let left = self.settings.stop.max_evaluations - self.evaluations;
-        let b = (self.config.batch as u64).min(left_in_period);
-        // A batch that does not fit the budget is not cut short: the batch grid, and so
-        // the moves, stay those of a run with a larger budget (see set_max_evaluations).
-        if b > left || b == 0 {
-            self.stop = Some(StopReason::MaxEvaluations);
-            return;
-        }
-        let mut proposals: Vec<Proposal> = (0..b).map(|j| self.propose(self.moves + j)).collect();
-        let batch: Vec<Vec<f64>> = proposals
-            .iter_mut()
-            .map(|p| std::mem::take(&mut p.x))
-            .collect();
-        let values = evaluate(objective, &batch);
-        self.evaluations += b;
-        for ((proposal, x), fp) in proposals.iter().zip(batch).zip(values) {
-            self.moves += 1;
-            let accept =
-                fp <= self.f || (self.t > 0.0 && proposal.u < (-(fp - self.f) / self.t).exp());
-            if accept {
-                self.x = x;
-                self.f = fp;
-                self.accepted[proposal.h] += 1;
-                if fp < self.best_f {
-                    self.best_f = fp;
-                    self.best_x.clone_from(&self.x);
-                }
-                break;
-            }
-        }
-        if self.moves.is_multiple_of(period) {
-            self.adjust();
-        }
-    }
-
-    /// Goffe's step-length adjustment, and the temperature reduction every NT adjustments.
-    fn adjust(&mut self) {
-        let ns = self.config.ns as f64;
-        let c = self.config.c;
-        let mut total = 0;
-        for h in 0..self.n() {
-            let ratio = self.accepted[h] as f64 / ns;
-            if ratio > 0.6 {
-                self.v[h] *= 1.0 + c * (ratio - 0.6) / 0.4;
-            } else if ratio < 0.4 {
-                self.v[h] /= 1.0 + c * (0.4 - ratio) / 0.4;
-            }
-            self.v[h] = self.v[h].min(self.settings.upper[h] - self.settings.lower[h]);
-            total += self.accepted[h];
-            self.accepted[h] = 0;
-        }
-        self.last_ratio = Some(total as f64 / (ns * self.n() as f64));
-        self.adjustments += 1;
-        if self.adjustments.is_multiple_of(self.nt as u64) {
-            self.t *= self.config.rt;
-            if self.config.restart_from_best {
-                self.x.clone_from(&self.best_x);
-                self.f = self.best_f;
-            }
-        }
-    }
-
-    fn check_stop(&mut self) {
-        let stop = &self.settings.stop;
-        let stalled = self.stall.update(self.evaluations, self.best_f, stop);
-        self.stop = if stop.target.is_some_and(|target| self.best_f <= target) {
-            Some(StopReason::Target)
-        } else if self.t < self.config.min_temperature * self.t0 {
-            Some(StopReason::Temperature)
-        } else if stalled {
-            Some(StopReason::Stalled)
-        } else if self.evaluations >= stop.max_evaluations {
-            Some(StopReason::MaxEvaluations)
-        } else {
-            None
-        };
-    }
-}
-
-impl Minimizer for Anneal {
-    fn step(&mut self, objective: &dyn Objective) -> bool {
-        if self.stop.is_some() {
-            return false;
-        }
-        if self.started {
-            self.advance(objective);
-        } else {
-            self.start(objective);
-        }
-        if self.stop.is_none() {
-            self.check_stop();
-        }
-        self.stop.is_none()
-    }
-
-    fn progress(&self) -> Progress {
-        let in_period = self.moves % (self.config.ns * self.n()) as u64;
-        let running =
-            (in_period > 0).then(|| self.accepted.iter().sum::<u64>() as f64 / in_period as f64);
-        Progress {
-            evaluations: self.evaluations,
-            max_evaluations: self.settings.stop.max_evaluations,
-            iteration: self.adjustments,
-            best_f: self.best_f,
-            current_f: self.f,
-            temperature: Some(self.t),
-            sigma: None,
-            acceptance: self.last_ratio.or(running),
-        }
-    }
-
-    fn outcome(&self) -> Outcome {
-        Outcome {
-            best_x: self.best_x.clone(),
-            best_f: self.best_f,
-            evaluations: self.evaluations,
-            stop: self.stop,
-            settings: self.settings.clone(),
-            config: Method::Anneal(self.config.clone()),
-        }
-    }
-
-    fn stop_reason(&self) -> Option<StopReason> {
-        self.stop
-    }
-
-    fn validate(&self) -> Result<(), String> {
-        let n = Anneal::new(self.settings.clone(), self.config.clone())?.n();
-        let lengths = [
-            self.x.len(),
-            self.best_x.len(),
-            self.v.len(),
-            self.accepted.len(),
-        ];
-        if lengths.iter().any(|&len| len != n) || self.nt == 0 {
-            return Err(format!("annealing state vectors do not have {n} entries"));
-        }
-        Ok(())
-    }
-}
-
-// ------------------------------------------------------------------------------------------
-// CMA-ES
-
-/// Settings of [`Cmaes`].
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct CmaesConfig {
-    /// Population size; `None`: 4 + floor(3 ln n).
-    pub lambda: Option<usize>,
-    /// Initial step size in units of the bounds' ranges.
-    #[serde(with = "exact")]
-    pub sigma0: f64,
-    /// Stop when sigma times the largest standard deviation of C is below this (units of the
-    /// ranges).
-    #[serde(with = "exact")]
-    pub min_sigma: f64,
-    /// Stop when the condition number of C exceeds this.
-    #[serde(with = "exact")]
-    pub max_condition: f64,
-    /// Restarts after a run stalls, converges or degenerates (IPOP-CMA-ES, Auger & Hansen
-    /// 2005, but from the best point so far): each starts a fresh distribution at the best
-    /// point with `sigma0` and twice the previous population, and its stall window
-    /// ([`Stopping::stall_evaluations`]) doubles with the population so that it spans as
-    /// many generations as the first run's. 0: one run.
-    pub restarts: u32,
-}
-
-impl Default for CmaesConfig {
-    fn default() -> Self {
-        CmaesConfig {
-            lambda: None,
-            sigma0: 0.3,
-            min_sigma: 1e-12,
-            max_condition: 1e14,
-            restarts: 0,
-        }
-    }
-}
-
-/// CMA-ES as in Hansen's tutorial: weighted recombination of the best mu = lambda / 2 with
-/// weights ln((lambda + 1) / 2) - ln i, cumulative step-size adaptation, rank-one and rank-mu
-/// covariance updates, an eigendecomposition every generation.
-///
-/// It searches an unbounded space g normalised by the bounds; the evaluated point is
-/// x = lower + (upper - lower) * reflect(g), where reflect folds the real line onto [0, 1]
-/// by mirroring at 0 and 1 (a periodic triangle wave). Every evaluated point is inside the
-/// bounds, the distribution is updated with the unrepaired g, and a minimum on a bound is a
-/// fold that the distribution can straddle. The whole population is one batch (the first one
-/// also evaluates x0, for the best point only).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Cmaes {
-    settings: Settings,
-    config: CmaesConfig,
-    /// Lambda, resolved.
-    lambda: usize,
-    /// Mean in the normalised space.
-    #[serde(with = "exact::vec")]
-    mean: Vec<f64>,
-    #[serde(with = "exact")]
-    sigma: f64,
-    /// C, its eigenvectors B and the square roots D of its eigenvalues; matrices column-major.
-    #[serde(with = "exact::vec")]
-    c: Vec<f64>,
-    #[serde(with = "exact::vec")]
-    b: Vec<f64>,
-    #[serde(with = "exact::vec")]
-    d: Vec<f64>,
-    #[serde(with = "exact::vec")]
-    ps: Vec<f64>,
-    #[serde(with = "exact::vec")]
-    pc: Vec<f64>,
-    generation: u64,
-    evaluations: u64,
-    #[serde(with = "exact::vec")]
-    best_x: Vec<f64>,
-    #[serde(with = "exact")]
-    best_f: f64,
-    /// The best value of the last generation.
-    #[serde(with = "exact")]
-    last_f: f64,
-    stall: StallWatch,
-    stop: Option<StopReason>,
-    /// Restarts made so far, and the generation the current run began at.
-    #[serde(default)]
-    restarts_done: u32,
-    #[serde(default)]
-    run_start: u64,
-}
-
-/// Hansen's default strategy parameters.
-struct Strategy {
-    mu: usize,
-    weights: Vec<f64>,
-    mueff: f64,
-    cs: f64,
-    ds: f64,
-    cc: f64,
-    c1: f64,
-    cmu: f64,
-    /// E||N(0, I)||.
-    chi_n: f64,
-}
-
-impl Strategy {
-    fn new(n: usize, lambda: usize) -> Self {
-        let nf = n as f64;
-        let mu = lambda / 2;
-        let raw: Vec<f64> = (1..=mu)
-            .map(|i| ((lambda as f64 + 1.0) / 2.0).ln() - (i as f64).ln())
-            .collect();
-        let sum: f64 = raw.iter().sum();
-        let weights: Vec<f64> = raw.iter().map(|w| w / sum).collect();
-        let mueff = 1.0 / weights.iter().map(|w| w * w).sum::<f64>();
-        let cs = (mueff + 2.0) / (nf + mueff + 5.0);
-        let ds = 1.0 + 2.0 * (((mueff - 1.0) / (nf + 1.0)).sqrt() - 1.0).max(0.0) + cs;
-        let cc = (4.0 + mueff / nf) / (nf + 4.0 + 2.0 * mueff / nf);
-        let c1 = 2.0 / ((nf + 1.3).powi(2) + mueff);
-        let cmu = (1.0 - c1).min(2.0 * (mueff - 2.0 + 1.0 / mueff) / ((nf + 2.0).powi(2) + mueff));
-        let chi_n = nf.sqrt() * (1.0 - 1.0 / (4.0 * nf) + 1.0 / (21.0 * nf * nf));
-        Strategy {
-            mu,
-            weights,
-            mueff,
-            cs,
-            ds,
-            cc,
-            c1,
-            cmu,
-            chi_n,
-        }
-    }
-}
-
-/// Folds the real line onto [0, 1] by mirroring at 0 and 1.
-fn reflect(g: f64) -> f64 {
-    let t = g.rem_euclid(2.0);
-    if t > 1.0 {
-        2.0 - t
-    } else {
-        t
-    }
-}
-
-impl Cmaes {
-    pub fn new(settings: Settings, config: CmaesConfig) -> Result<Self, String> {
-        let n = settings.validate()?;
-        let lambda = config
-            .lambda
-            .unwrap_or(4 + (3.0 * (n as f64).ln()).floor() as usize);
-        if lambda < 2 {
-            return Err("CMA-ES: lambda must be at least 2".into());
-        }
-        if !(config.sigma0 > 0.0 && config.sigma0.is_finite()) {
-            return Err("CMA-ES: sigma0 must be positive".into());
-        }
-        let mean = (0..n)
-            .map(|i| (settings.x0[i] - settings.lower[i]) / (settings.upper[i] - settings.lower[i]))
-            .collect();
-        let identity = DMatrix::<f64>::identity(n, n).as_slice().to_vec();
-        Ok(Cmaes {
-            lambda,
-            mean,
-            sigma: config.sigma0,
-            c: identity.clone(),
-            b: identity,
-            d: vec![1.0; n],
-            ps: vec![0.0; n],
-            pc: vec![0.0; n],
-            generation: 0,
-            evaluations: 0,
-            best_x: settings.x0.clone(),
-            best_f: f64::INFINITY,
-            last_f: f64::INFINITY,
-            stall: StallWatch::default(),
-            stop: None,
-            restarts_done: 0,
-            run_start: 0,
-            settings,
-            config,
-        })
-    }
-
-    /// Restarts made so far (see [`CmaesConfig::restarts`]).
-    pub fn restarts_done(&self) -> u32 {
-        self.restarts_done
-    }
-
-    /// Restarts a run that stalled, converged or degenerated, if a restart is left and its
-    /// first generation fits the budget.
-    fn restart_if_due(&mut self) {
-        let restartable = matches!(
-            self.stop,
-            Some(StopReason::Degenerate | StopReason::Sigma | StopReason::Stalled)
-        );
-        if restartable
-            && self.restarts_done < self.config.restarts
-            && self.evaluations + 2 * self.lambda as u64 <= self.settings.stop.max_evaluations
-        {
-            self.restart();
-            self.stop = None;
-        }
-    }
-
-    /// A fresh distribution at the best point with sigma0 and twice the population.
-    fn restart(&mut self) {
-        let n = self.mean.len();
-        let (lower, upper) = (&self.settings.lower, &self.settings.upper);
-        self.mean = (0..n)
-            .map(|i| (self.best_x[i] - lower[i]) / (upper[i] - lower[i]))
-            .collect();
-        self.sigma = self.config.sigma0;
-        let identity = DMatrix::<f64>::identity(n, n).as_slice().to_vec();
-        self.c.clone_from(&identity);
-        self.b = identity;
-        self.d = vec![1.0; n];
-        self.ps = vec![0.0; n];
-        self.pc = vec![0.0; n];
-        self.lambda *= 2;
-        self.restarts_done += 1;
-        self.run_start = self.generation;
-        self.stall = StallWatch::default();
-    }
-
-    pub fn sigma(&self) -> f64 {
-        self.sigma
-    }
-    pub fn lambda(&self) -> usize {
-        self.lambda
-    }
-    /// The mean of the search distribution as a point inside the bounds.
-    pub fn mean(&self) -> Vec<f64> {
-        self.phenotype(&self.mean)
-    }
-
-    fn phenotype(&self, g: &[f64]) -> Vec<f64> {
-        let (lower, upper) = (&self.settings.lower, &self.settings.upper);
-        g.iter()
-            .enumerate()
-            .map(|(i, &g)| {
-                (lower[i] + (upper[i] - lower[i]) * reflect(g)).clamp(lower[i], upper[i])
-            })
-            .collect()
-    }
-
-    fn batch_len(&self) -> u64 {
-        self.lambda as u64 + u64::from(self.generation == 0)
-    }
-
-    fn generation(&mut self, objective: &dyn Objective) {
-        let n = self.mean.len();
-        let s = Strategy::new(n, self.lambda);
-        let b = DMatrix::from_column_slice(n, n, &self.b);
-        let d = DVector::from_column_slice(&self.d);
-        let mean = DVector::from_column_slice(&self.mean);
-
-        let mut rng = rng_for(self.settings.seed, STREAM_GENERATION, self.generation);
-        let mut ys = Vec::with_capacity(self.lambda);
-        let mut batch = Vec::with_capacity(self.lambda + 1);
-        for _ in 0..self.lambda {
-            let z = DVector::from_vec(normals(&mut rng, n));
-            let y = &b * d.component_mul(&z);
-            let g = &mean + self.sigma * &y;
-            batch.push(self.phenotype(g.as_slice()));
-            ys.push(y);
-        }
-        if self.generation == 0 {
-            batch.push(self.settings.x0.clone());
-        }
-        let values = evaluate(objective, &batch);
-        self.evaluations += batch.len() as u64;
-        for (x, &f) in batch.iter().zip(&values) {
-            if f < self.best_f {
-                self.best_f = f;
-                self.best_x.clone_from(x);
-            }
-        }
-        let mut order: Vec<usize> = (0..self.lambda).collect();
-        order.sort_by(|&i, &j| values[i].total_cmp(&values[j]));
-        self.last_f = values[order[0]];
-
-        // Recombination, step-size path, covariance path (Hansen's tutorial, eqs. 41-47).
-        let mut yw = DVector::zeros(n);
-        for (w, &k) in s.weights.iter().zip(&order[..s.mu]) {
-            yw += *w * &ys[k];
-        }
-        let mean = mean + self.sigma * &yw;
-        let c_inv_sqrt_yw = &b * (b.transpose() * &yw).component_div(&d);
-        let ps = (1.0 - s.cs) * DVector::from_column_slice(&self.ps)
-            + (s.cs * (2.0 - s.cs) * s.mueff).sqrt() * c_inv_sqrt_yw;
-        let ps_norm = ps.norm();
-        let decay = 1.0 - (1.0 - s.cs).powf(2.0 * (self.generation - self.run_start + 1) as f64);
-        let hsig = ps_norm / decay.sqrt() < (1.4 + 2.0 / (n as f64 + 1.0)) * s.chi_n;
-        let hsig = if hsig { 1.0 } else { 0.0 };
-        let pc = (1.0 - s.cc) * DVector::from_column_slice(&self.pc)
-            + hsig * (s.cc * (2.0 - s.cc) * s.mueff).sqrt() * &yw;
-        let delta = (1.0 - hsig) * s.cc * (2.0 - s.cc);
-        let mut c = DMatrix::from_column_slice(n, n, &self.c) * (1.0 + s.c1 * delta - s.c1 - s.cmu)
-            + s.c1 * &pc * pc.transpose();
-        for (w, &k) in s.weights.iter().zip(&order[..s.mu]) {
-            c += (s.cmu * w) * &ys[k] * ys[k].transpose();
-        }
-        c = (&c + c.transpose()) * 0.5;
-        self.sigma *= ((s.cs / s.ds) * (ps_norm / s.chi_n - 1.0)).exp();
-
-        let eigen = SymmetricEigen::new(c.clone());
-        self.d = eigen
-            .eigenvalues
-            .iter()
-            .map(|&l| l.max(f64::MIN_POSITIVE).sqrt())
-            .collect();
-        self.b = eigen.eigenvectors.as_slice().to_vec();
-        self.c = c.as_slice().to_vec();
-        self.mean = mean.as_slice().to_vec();
-        self.ps = ps.as_slice().to_vec();
-        self.pc = pc.as_slice().to_vec();
-        self.generation += 1;
-    }
-
-    fn check_stop(&mut self) {
-        let stop = &self.settings.stop;
-        // A restart's stall window is as many generations as the first run's.
-        let window = Stopping {
-            stall_evaluations: stop
-                .stall_evaluations
-                .saturating_mul(1u64 << self.restarts_done.min(63)),
-            ..stop.clone()
-        };
-        let stalled = self.stall.update(self.evaluations, self.best_f, &window);
-        let d_max = self.d.iter().cloned().fold(0.0, f64::max);
-        let d_min = self.d.iter().cloned().fold(f64::INFINITY, f64::min);
-        let finite = self.sigma.is_finite() && self.sigma > 0.0 && d_max.is_finite();
-        self.stop = if stop.target.is_some_and(|target| self.best_f <= target) {
-            Some(StopReason::Target)
-        } else if !finite || (d_max / d_min).powi(2) > self.config.max_condition {
-            Some(StopReason::Degenerate)
-        } else if self.sigma * d_max < self.config.min_sigma {
-            Some(StopReason::Sigma)
-        } else if stalled {
-            Some(StopReason::Stalled)
-        } else if self.evaluations + self.batch_len() > stop.max_evaluations {
-            Some(StopReason::MaxEvaluations)
-        } else {
-            None
-        };
-        self.restart_if_due();
-    }
-}
-
-impl Minimizer for Cmaes {
-    fn step(&mut self, objective: &dyn Objective) -> bool {
-        if self.stop.is_some() {
-            return false;
-        }
-        if self.evaluations + self.batch_len() > self.settings.stop.max_evaluations {
-            self.stop = Some(StopReason::MaxEvaluations);
-            return false;
-        }
-        self.generation(objective);
-        self.check_stop();
-        self.stop.is_none()
-    }
-
-    fn progress(&self) -> Progress {
-        Progress {
-            evaluations: self.evaluations,
-            max_evaluations: self.settings.stop.max_evaluations,
-            iteration: self.generation,
-            best_f: self.best_f,
-            current_f: self.last_f,
-            temperature: None,
-            sigma: Some(self.sigma),
-            acceptance: None,
-        }
-    }
-
-    fn outcome(&self) -> Outcome {
-        Outcome {
-            best_x: self.best_x.clone(),
-            best_f: self.best_f,
-            evaluations: self.evaluations,
-            stop: self.stop,
-            settings: self.settings.clone(),
-            config: Method::Cmaes(self.config.clone()),
-        }
-    }
-
-    fn stop_reason(&self) -> Option<StopReason> {
-        self.stop
-    }
-
-    fn validate(&self) -> Result<(), String> {
-        let n = Cmaes::new(self.settings.clone(), self.config.clone())?
-            .mean
-            .len();
-        let vectors = [&self.mean, &self.d, &self.ps, &self.pc, &self.best_x];
-        let matrices = [&self.c, &self.b];
-        if vectors.iter().any(|v| v.len() != n)
-            || matrices.iter().any(|m| m.len() != n * n)
-            || self.lambda < 2
-        {
-            return Err(format!("CMA-ES state does not match {n} parameters"));
-        }
-        Ok(())
-    }
-}
-
-// ------------------------------------------------------------------------------------------
-// Exact floating-point serialisation
-
-/// Serde adapters for f64 that survive JSON bit for bit: a number when serde_json reads the
-/// number back exactly, otherwise a string in Rust's shortest round-trip form (also for inf
-/// and NaN). Reading accepts numbers and such strings.
-mod exact {
-    use serde::de::{self, Visitor};
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    #[derive(Clone, Copy)]
-    struct Exact(f64);
-
-    impl Serialize for Exact {
-        fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-            let x = self.0;
-            if x.is_finite() {
-                let back = serde_json::to_string(&x)
-                    .ok()
-                    .and_then(|text| serde_json::from_str::<f64>(&text).ok());
-                if back.map(f64::to_bits) == Some(x.to_bits()) {
-                    return serializer.serialize_f64(x);
-                }
-            }
-            serializer.serialize_str(&format!("{x:?}"))
-        }
-    }
-
-    struct ExactVisitor;
-
-    impl Visitor<'_> for ExactVisitor {
-        type Value = f64;
-        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-            f.write_str("a number, or a string holding a number, inf or NaN")
-        }
-        fn visit_f64<E: de::Error>(self, v: f64) -> Result<f64, E> {
-            Ok(v)
-        }
-        fn visit_i64<E: de::Error>(self, v: i64) -> Result<f64, E> {
-            Ok(v as f64)
-        }
-        fn visit_u64<E: de::Error>(self, v: u64) -> Result<f64, E> {
-            Ok(v as f64)
-        }
-        fn visit_str<E: de::Error>(self, v: &str) -> Result<f64, E> {
-            v.trim()
-                .parse()
-                .map_err(|_| E::custom(format!("{v:?} is not a number")))
-        }
-    }
-
-    impl<'de> Deserialize<'de> for Exact {
-        fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-            deserializer.deserialize_any(ExactVisitor).map(Exact)
-        }
-    }
-
-    pub fn serialize<S: Serializer>(x: &f64, serializer: S) -> Result<S::Ok, S::Error> {
-        Exact(*x).serialize(serializer)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
-        Exact::deserialize(deserializer).map(|x| x.0)
-    }
-
-    pub mod vec {
-        use super::Exact;
-        use serde::{Deserialize, Deserializer, Serializer};
-
-        pub fn serialize<S: Serializer>(v: &[f64], serializer: S) -> Result<S::Ok, S::Error> {
-            serializer.collect_seq(v.iter().map(|&x| Exact(x)))
-        }
-
-        pub fn deserialize<'de, D: Deserializer<'de>>(
-            deserializer: D,
-        ) -> Result<Vec<f64>, D::Error> {
-            Ok(Vec::<Exact>::deserialize(deserializer)?
-                .into_iter()
-                .map(|x| x.0)
-                .collect())
-        }
-    }
-
-    pub mod opt {
-        use super::Exact;
-        use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-        pub fn serialize<S: Serializer>(x: &Option<f64>, serializer: S) -> Result<S::Ok, S::Error> {
-            x.map(Exact).serialize(serializer)
-        }
-
-        pub fn deserialize<'de, D: Deserializer<'de>>(
-            deserializer: D,
-        ) -> Result<Option<f64>, D::Error> {
-            Ok(Option::<Exact>::deserialize(deserializer)?.map(|x| x.0))
-        }
     }
 }
 
@@ -1581,8 +636,8 @@ mod tests {
             ..Stopping::default()
         };
         let methods = [
-            Method::Anneal(AnnealConfig::quick()),
-            Method::Cmaes(CmaesConfig::default()),
+            Algorithm::Anneal(AnnealConfig::quick()),
+            Algorithm::Cmaes(CmaesConfig::default()),
         ];
         for method in methods {
             let outside = AtomicBool::new(false);
@@ -1613,8 +668,8 @@ mod tests {
         let mut s = settings(8, -5.0, 10.0, 0.0, 11);
         s.stop.max_evaluations = 3_000;
         let methods = [
-            Method::Anneal(AnnealConfig::quick()),
-            Method::Cmaes(CmaesConfig::default()),
+            Algorithm::Anneal(AnnealConfig::quick()),
+            Algorithm::Cmaes(CmaesConfig::default()),
         ];
         for method in methods {
             let run = |threads: usize| {
@@ -1648,8 +703,8 @@ mod tests {
             ..Stopping::default()
         };
         let methods = [
-            ("anneal", Method::Anneal(AnnealConfig::quick())),
-            ("cmaes", Method::Cmaes(CmaesConfig::default())),
+            ("anneal", Algorithm::Anneal(AnnealConfig::quick())),
+            ("cmaes", Algorithm::Cmaes(CmaesConfig::default())),
         ];
         let objective = parallel(rosenbrock);
         for (name, method) in methods {
@@ -1713,7 +768,7 @@ mod tests {
             restarts,
             ..CmaesConfig::default()
         };
-        Optimizer::new(s, Method::Cmaes(c)).unwrap()
+        Optimizer::new(s, Algorithm::Cmaes(c)).unwrap()
     }
 
     #[test]
@@ -1768,8 +823,8 @@ mod tests {
     fn a_larger_budget_continues_as_a_fresh_run_with_it() {
         let objective = parallel(rastrigin);
         let methods = [
-            Method::Anneal(AnnealConfig::quick()),
-            Method::Cmaes(CmaesConfig {
+            Algorithm::Anneal(AnnealConfig::quick()),
+            Algorithm::Cmaes(CmaesConfig {
                 restarts: 4,
                 ..CmaesConfig::default()
             }),
@@ -1894,8 +949,8 @@ mod tests {
     fn seeds_end_within_five_percent() {
         let f = |x: &[f64]| 10.0 + sphere(x);
         let methods = [
-            (3_000, Method::Anneal(AnnealConfig::quick())),
-            (1_000, Method::Cmaes(CmaesConfig::default())),
+            (3_000, Algorithm::Anneal(AnnealConfig::quick())),
+            (1_000, Algorithm::Cmaes(CmaesConfig::default())),
         ];
         for (window, method) in methods {
             let ends: Vec<Outcome> = (1..=3)
