@@ -9,7 +9,7 @@
 use crate::bundled;
 use crate::io::{read_controls, read_heelstrike, write_atomic};
 use crate::trials::Mapping;
-use rand::{rngs::StdRng, Rng, SeedableRng};
+use crate::rng::SampleRng;
 use stance_generated::mclean2003::Folded;
 use stance_model::{AxisKind, Model};
 use stance_runtime::simulate::{Simulator, Trajectory};
@@ -67,10 +67,9 @@ const CONTACT_T: f64 = 0.5;
 /// Simulated stance, s: more than 200 ms so that 200 ms follow the detected heel strike.
 const SIMULATED_S: f64 = 0.23;
 
-fn gaussian(rng: &mut StdRng, sd: f64) -> f64 {
-    // Box-Muller; 1 - u keeps the logarithm finite.
-    let (u1, u2): (f64, f64) = (rng.gen(), rng.gen());
-    sd * (-2.0 * (1.0 - u1).ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+/// A normal deviate of SD `sd`.
+fn gaussian(rng: &mut SampleRng, sd: f64) -> f64 {
+    sd * rng.normal()
 }
 
 /// Writes `trials` synthetic trials, their truth, a data-set file and a README into `out`.
@@ -89,13 +88,15 @@ pub fn run(out: &Path, trials: usize, seed: u64) -> crate::Result<()> {
     let mut cfg = controls.run_config(&model);
     cfg.duration = SIMULATED_S;
     std::fs::create_dir_all(out).map_err(|e| crate::Error::io(out, "cannot create", e))?;
-    let mut rng = StdRng::seed_from_u64(seed);
     let v = VARIABILITY;
     let mut sim = Simulator::new(&model, &Folded);
     let mut traj = Trajectory::default();
     let mut truth = format!("# SYNTHETIC data made by `stance synth --seed {seed} --trials {trials}`: the truth behind it.\n# Controls and wobbling values: data/sidestep/controls.yaml (copied below).\nseed: {seed}\nvariability: {}\ntrials:\n", v.yaml());
     let mut dataset = format!("# SYNTHETIC sidestep data set made by stance (not measured). See README.md.\ndescription: SYNTHETIC 45-degree sidestep, right support foot, {trials} trials made by stance synth (seed {seed})\nsynthetic: true\nmapping: ../mappings/opensim_right.yaml\ntrials:\n");
     for k in 0..trials {
+        // One stream per trial, from (seed, trial index) alone: stance's own generator, so
+        // that the data set reproduces whatever the version of rand.
+        let mut rng = SampleRng::for_sample(seed, k as u64);
         let (mut q0, mut u0) = (heel.q.clone(), heel.u.clone());
         for (i, c) in model.coordinates.iter().enumerate() {
             if model.wobbling.iter().any(|w| w.coordinates.contains(&i)) {
@@ -170,7 +171,7 @@ fn trial_files(
     traj: &Trajectory,
     q_start: &[f64],
     u0: &[f64],
-    rng: &mut StdRng,
+    rng: &mut SampleRng,
     name: &str,
     seed: u64,
 ) -> (String, String) {
@@ -269,7 +270,12 @@ fn readme(trials: usize, seed: u64) -> String {
          OpenSim's frame (X forward, Y up, Z right), mapped by data/mappings/opensim_right.yaml;\n\
          each starts 20 ms before contact. `truth.yaml` holds the seed, the variability, each\n\
          trial's true initial state and the true controls. Every report made from these files\n\
-         says SYNTHETIC.\n",
+         says SYNTHETIC.\n\n\
+         `dataset.yaml` may set `speed_filter_hz: 12` (Hz, optional) to low-pass the kinematics with a\n\
+         zero-lag Butterworth (2nd order, forward and backward, cutoff corrected as Winter 2009 does)\n\
+         before the central differences that give each trial's heel-strike speeds; coordinates and the\n\
+         fitted curves are never filtered. Left out (as here), the speeds are differences of the data as\n\
+         read, as in the paper; `stance fit`, `validate` and `montecarlo --speed-filter-hz HZ` override it.\n",
         VARIABILITY.angle_deg,
         VARIABILITY.angular_speed_deg_s,
         VARIABILITY.linear_speed_m_s,
