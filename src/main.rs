@@ -393,7 +393,8 @@ fn main() -> ExitCode {
                 };
                 match slurm_script {
                     Some(shards) => mc::slurm_script(&opts, shards, threads.unwrap_or(8))
-                        .map(|script| print!("{script}")),
+                        .map(|script| print!("{script}"))
+                        .map_err(String::from),
                     None => mc::run(&opts, &Terminal::new(quiet))
                         .map(|_| ())
                         .map_err(String::from),

@@ -39,14 +39,17 @@ pub struct Validation {
 }
 
 /// Table 3 and the fitted trajectory of parameters `x`.
-pub fn validate<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64]) -> Result<Validation, String> {
+pub fn validate<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64]) -> crate::Result<Validation> {
     let (scenario, target) = (&problem.scenario, problem.target);
     let model = scenario.model;
     let mut sim = scenario.simulator();
     let mut traj = Trajectory::default();
     scenario
         .simulate(&mut sim, x, &problem.q0, &problem.u0, &mut traj)
-        .map_err(|e| format!("the fitted simulation fails: {e}"))?;
+        .map_err(|e| crate::Error::Simulation {
+            context: "the fitted simulation from the trials' mean heel strike".into(),
+            source: e,
+        })?;
     let fitted = simulated_variables(model, &traj);
     let cost = crate::fit::problem::cost(target, &fitted);
     let mut sq = vec![vec![0.0; SAMPLES]; MEASURED.len()];
@@ -67,7 +70,10 @@ pub fn validate<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64]) -> Result<Vali
         n += 1.0;
     }
     if n == 0.0 {
-        return Err("no prediction from a trial's own initial state could be simulated".into());
+        return Err(crate::Error::Input(format!(
+            "no prediction from a trial's own initial state could be simulated: {}",
+            failed.join("; ")
+        )));
     }
     let pred_error: Vec<Vec<f64>> = sq
         .iter()

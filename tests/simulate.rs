@@ -369,6 +369,8 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
         &controls.replacen("[0.46, 0.45", "[.nan, 0.45", 1),
     );
     let e = read_controls(&p, &model).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.contains("nan.yaml:") && e.contains("NaN") && e.contains("'vasti'"),
         "{e}"
@@ -383,6 +385,8 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
             .join("\n"),
     );
     let e = read_controls(&p, &model).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.contains("missing.yaml") && e.contains("lacks the control groups peroneals"),
         "{e}"
@@ -393,6 +397,8 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
         &controls.replacen("[0.46, 0.45, ", "[0.45, ", 1),
     );
     let e = read_controls(&p, &model).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(e.contains("has 4 stimulation values; give 5"), "{e}");
 
     let p = write(
@@ -400,6 +406,8 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
         &controls.replacen("stimulation:", "stimulations:", 1),
     );
     let e = read_controls(&p, &model).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.contains("typo.yaml:") && e.contains("stimulations"),
         "{e}"
@@ -414,6 +422,8 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
         ),
     );
     let e = read_controls(&p, &model).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.contains("unknown wobbling mass 'trunk_wobble'") && e.contains("pelvis_wobble"),
         "{e}"
@@ -424,6 +434,8 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
         &heel.replacen("  knee_extension: -20.0", "  knee_flexion: 20.0", 1),
     );
     let e = read_heelstrike(&p, &model).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.contains("coord.yaml:") && e.contains("'knee_flexion'") && e.contains("knee_extension"),
         "{e}"
@@ -431,9 +443,15 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
 
     let p = write("broken.yaml", "coordinates_deg_m: [1, 2\n");
     let e = read_heelstrike(&p, &model).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(e.contains("broken.yaml:"), "{e}");
 
     let e = read_heelstrike(&dir.join("absent.yaml"), &model).unwrap_err();
+
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+
+    let e = e.to_string();
     assert!(
         e.contains("absent.yaml") && e.contains("cannot read"),
         "{e}"

@@ -180,7 +180,7 @@ fn key_error(name: &str, value: &str) -> (String, String) {
     let path = dataset_with(name, &format!("speed_filter_hz: {value}"));
     match read_dataset(&model(), &path) {
         Ok(_) => panic!("speed_filter_hz {value} was accepted"),
-        Err(e) => (e, path.display().to_string()),
+        Err(e) => (e.to_string(), path.display().to_string()),
     }
 }
 
@@ -319,7 +319,7 @@ fn unevenly_sampled_kinematics_are_refused_when_filtering() {
     let (mut kin, grf, mapping) = trial01();
     kin.columns[0][5] += 0.004;
     let f = SpeedFilter::new(12.0, "--speed-filter-hz").unwrap();
-    let e = read_trials_with(&model(), &kin, &grf, &mapping, Some(&f)).unwrap_err();
+    let e = read_trials_with(&model(), &kin, &grf, &mapping, Some(&f)).unwrap_err().to_string();
     assert!(
         e.starts_with(&format!("{}: time steps from", kin.file)),
         "{e}"

@@ -69,6 +69,8 @@ fn a_good_synthetic_pair_imports() {
 fn missing_column_names_the_file_and_column() {
     let (k, g) = tables(&KIN_COLS[..11], 0.05, 0.30);
     let e = read_trials(&model(), &k, &g, &mapping()).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.contains("ik.mot") && e.contains("subtalar_angle_r"),
         "{e}"
@@ -82,6 +84,8 @@ fn unknown_coordinate_in_the_mapping_is_named() {
     let c = m.coordinates.remove("knee_extension").unwrap();
     m.coordinates.insert("knee_flexion".into(), c);
     let e = read_trials(&model(), &k, &g, &m).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(e.contains("'knee_flexion' is not a coordinate"), "{e}");
 }
 
@@ -89,6 +93,8 @@ fn unknown_coordinate_in_the_mapping_is_named() {
 fn stance_shorter_than_200_ms_is_an_error() {
     let (k, g) = tables(&KIN_COLS, 0.05, 0.20);
     let e = read_trials(&model(), &k, &g, &mapping()).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.contains("lasts 150 ms") && e.contains("needs 200 ms"),
         "{e}"
@@ -99,17 +105,23 @@ fn stance_shorter_than_200_ms_is_an_error() {
 fn no_heel_strike_is_an_error() {
     let (k, g) = tables(&KIN_COLS, 1.0, 2.0);
     let e = read_trials(&model(), &k, &g, &mapping()).unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(e.contains("no heel strike"), "{e}");
 }
 
 #[test]
 fn non_increasing_time_and_nan_are_errors_with_lines() {
     let e = Table::parse("x\nendheader\ntime\ta\n0\t1\n0.1\t2\n0.1\t3\n", "ik.mot").unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.starts_with("ik.mot:6:") && e.contains("does not increase"),
         "{e}"
     );
     let e = Table::parse("x\nendheader\ntime\ta\n0\t1\n0.1\tnan\n", "ik.mot").unwrap_err();
+    assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.starts_with("ik.mot:5:") && e.contains("column 'a'"),
         "{e}"
@@ -148,6 +160,8 @@ fn a_lock_on_an_unknown_coordinate_names_the_file_and_the_name() {
     )
     .unwrap();
     let err = stance::trials::read_dataset(&model(), &path).unwrap_err();
+    assert!(matches!(err, stance::Error::Input(_)), "{err:?}");
+    let err = err.to_string();
     assert!(
         err.contains("dataset.yaml") && err.contains("subtalar_inversoin"),
         "{err}"

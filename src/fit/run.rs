@@ -388,7 +388,11 @@ pub fn controls_yaml(model: &Model, cfg: &RunConfig, cost: f64, synthetic: bool)
 }
 
 /// Reads the fit's parameters from its `fit.json`.
-pub fn fitted_parameters(fit: &Path) -> Result<Vec<f64>, String> {
+pub fn fitted_parameters(fit: &Path) -> crate::Result<Vec<f64>> {
+    parameters_text(fit).map_err(crate::Error::Input)
+}
+
+fn parameters_text(fit: &Path) -> Result<Vec<f64>, String> {
     let text =
         std::fs::read_to_string(fit).map_err(|e| format!("{}: cannot read: {e}", fit.display()))?;
     let v: serde_json::Value =

@@ -195,7 +195,12 @@ fn vector(
 }
 
 /// Reads a heel-strike file for `model`: degrees and m (per second) in, SI out.
-pub fn read_heelstrike(path: &Path, model: &Model) -> Result<HeelStrike, String> {
+pub fn read_heelstrike(path: &Path, model: &Model) -> crate::Result<HeelStrike> {
+    heelstrike_text(path, model).map_err(crate::Error::Input)
+}
+
+/// [`read_heelstrike`] with the message as text.
+fn heelstrike_text(path: &Path, model: &Model) -> Result<HeelStrike, String> {
     let (file, text) = read(path)?;
     let y: HeelStrikeYaml = parse(
         &file,
@@ -240,7 +245,12 @@ fn three(file: &str, text: &str, mass: &str, key: &str, v: &[f64]) -> Result<[f6
 }
 
 /// Reads a controls file for `model`.
-pub fn read_controls(path: &Path, model: &Model) -> Result<ControlsFile, String> {
+pub fn read_controls(path: &Path, model: &Model) -> crate::Result<ControlsFile> {
+    controls_text(path, model).map_err(crate::Error::Input)
+}
+
+/// [`read_controls`] with the message as text.
+fn controls_text(path: &Path, model: &Model) -> Result<ControlsFile, String> {
     let (file, text) = read(path)?;
     let y: ControlsYaml = parse(
         &file,

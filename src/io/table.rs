@@ -41,14 +41,18 @@ impl Table {
 
     /// Reads an OpenSim `.mot`/`.sto` (header up to `endheader`) or a CSV file whose first
     /// line names the columns. The first column must be time.
-    pub fn read(path: &Path) -> Result<Table, String> {
-        let file = path.display().to_string();
+    pub fn read(path: &Path) -> crate::Result<Table> {
         let text =
-            std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
-        Table::parse(&text, &file)
+            std::fs::read_to_string(path).map_err(|e| crate::Error::io(path, "cannot read", e))?;
+        Table::parse(&text, &path.display().to_string())
     }
 
-    pub fn parse(text: &str, file: &str) -> Result<Table, String> {
+    /// A table from the text of a file named `file` (for messages).
+    pub fn parse(text: &str, file: &str) -> crate::Result<Table> {
+        Table::parse_text(text, file).map_err(crate::Error::Input)
+    }
+
+    fn parse_text(text: &str, file: &str) -> Result<Table, String> {
         let lines: Vec<&str> = text.lines().collect();
         let end = lines
             .iter()
@@ -189,7 +193,7 @@ mod tests {
             ),
         ];
         for (text, expect) in cases {
-            let e = Table::parse(text, "x.csv").unwrap_err();
+            let e = Table::parse(text, "x.csv").unwrap_err().to_string();
             assert!(e.starts_with(expect), "{e}");
         }
         let t = Table::parse("time,a\n0,1\n1,2\n", "x.csv").unwrap();

@@ -25,7 +25,15 @@ fn absolute(p: &Path) -> PathBuf {
 /// A Slurm batch script that runs the run of `opts` as a job array of `shards` tasks
 /// (shard K into `OUT/shard-K`, `cpus` threads each, resumable) and then merges them
 /// into `OUT`. Submit it with `bash SCRIPT`.
-pub fn slurm_script(opts: &MonteCarloOptions, shards: u64, cpus: usize) -> Result<String, String> {
+pub fn slurm_script(
+    opts: &MonteCarloOptions,
+    shards: u64,
+    cpus: usize,
+) -> crate::Result<String> {
+    script_text(opts, shards, cpus).map_err(crate::Error::Config)
+}
+
+fn script_text(opts: &MonteCarloOptions, shards: u64, cpus: usize) -> Result<String, String> {
     check_options(opts)?;
     if shards == 0 || shards > opts.n {
         return Err(format!(

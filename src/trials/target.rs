@@ -159,7 +159,7 @@ pub fn read_trials(
     kin: &Table,
     grf: &Table,
     mapping: &Mapping,
-) -> Result<Vec<Trial>, String> {
+) -> crate::Result<Vec<Trial>> {
     read_trials_with(model, kin, grf, mapping, None)
 }
 
@@ -200,6 +200,16 @@ fn speed_columns<'a>(
 /// [`read_trials`] with the kinematics behind the initial speeds (only) low-passed by
 /// `speed_filter`; coordinates and target values stay as read.
 pub fn read_trials_with(
+    model: &Model,
+    kin: &Table,
+    grf: &Table,
+    mapping: &Mapping,
+    speed_filter: Option<&SpeedFilter>,
+) -> crate::Result<Vec<Trial>> {
+    trials_text(model, kin, grf, mapping, speed_filter).map_err(crate::Error::Input)
+}
+
+fn trials_text(
     model: &Model,
     kin: &Table,
     grf: &Table,
@@ -325,7 +335,11 @@ impl Target {
         (mean(|t| &t.q0), mean(|t| &t.u0))
     }
 
-    pub fn new(trials: Vec<Trial>) -> Result<Target, String> {
+    pub fn new(trials: Vec<Trial>) -> crate::Result<Target> {
+        Target::from_trials(trials).map_err(crate::Error::Input)
+    }
+
+    fn from_trials(trials: Vec<Trial>) -> Result<Target, String> {
         if trials.len() < 2 {
             return Err(format!(
                 "{} trial(s): a between-trial SD needs at least 2",
@@ -458,13 +472,21 @@ pub struct TrialFiles {
 pub fn read_dataset(
     model: &Model,
     path: &Path,
-) -> Result<(DatasetFile, Mapping, Vec<Trial>), String> {
+) -> crate::Result<(DatasetFile, Mapping, Vec<Trial>)> {
     read_dataset_with(model, path, None)
 }
 
 /// [`read_dataset`] with `speed_filter` (e.g. from a command-line flag) in place of the
 /// file's own `speed_filter_hz`; the returned file's `speed_filter_hz` is the cutoff used.
 pub fn read_dataset_with(
+    model: &Model,
+    path: &Path,
+    speed_filter: Option<SpeedFilter>,
+) -> crate::Result<(DatasetFile, Mapping, Vec<Trial>)> {
+    dataset_text(model, path, speed_filter).map_err(crate::Error::Input)
+}
+
+fn dataset_text(
     model: &Model,
     path: &Path,
     speed_filter: Option<SpeedFilter>,
