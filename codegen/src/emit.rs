@@ -418,45 +418,18 @@ fn info_table(model: &Model) -> TokenStream {
     quote!(pub const COORDINATES: [stance_runtime::CoordinateInfo; NQ] = [#(#rows),*];)
 }
 
-fn dynamics_impl(ty: TokenStream, module: TokenStream, param: TokenStream) -> TokenStream {
+/// `impl stance_runtime::Dynamics for #ty` from the functions of `module`: an invocation of
+/// the runtime's `impl_generated_dynamics!`, which states the trait's shape next to the
+/// trait. `parameters`: the field of `#ty` that the functions take first, if any.
+fn dynamics_impl(ty: &str, module: &str, parameters: Option<&str>) -> TokenStream {
+    let ty = Ident::new(ty, Span::call_site());
+    let module = Ident::new(module, Span::call_site());
+    let parameters = parameters.map(|p| {
+        let p = Ident::new(p, Span::call_site());
+        quote!(parameters: #p,)
+    });
     quote! {
-        impl stance_runtime::Dynamics for #ty {
-            type Workspace = TrigCache;
-            fn sizes(&self) -> stance_model::Sizes { SIZES }
-            fn workspace(&self) -> TrigCache { TrigCache::default() }
-            fn mass_matrix(&self, ws: &mut TrigCache, q: &[f64], m: &mut [f64]) {
-                let q = fixed(q);
-                #module::mass_matrix_with_trig(#param ws.of(q), q, fixed_mut(m))
-            }
-            fn bias(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], bias: &mut [f64]) {
-                let q = fixed(q);
-                #module::bias_with_trig(#param ws.of(q), q, fixed(u), fixed_mut(bias))
-            }
-            fn forward_dynamics(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], tau: &[f64], w: &[f64], qdd: &mut [f64]) {
-                let q = fixed(q);
-                #module::forward_dynamics_with_trig(#param ws.of(q), q, fixed(u), fixed(tau), fixed(w), fixed_mut(qdd))
-            }
-            fn reaction_loads(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], qdd: &[f64], w: &[f64], loads: &mut [f64]) {
-                let q = fixed(q);
-                #module::reaction_loads_with_trig(#param ws.of(q), q, fixed(u), fixed(qdd), fixed(w), fixed_mut(loads))
-            }
-            fn segment_poses(&self, ws: &mut TrigCache, q: &[f64], poses: &mut [f64]) {
-                let q = fixed(q);
-                #module::segment_poses_with_trig(#param ws.of(q), q, fixed_mut(poses))
-            }
-            fn contact_points(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], pos: &mut [f64], vel: &mut [f64]) {
-                let q = fixed(q);
-                #module::contact_points_with_trig(#param ws.of(q), q, fixed(u), fixed_mut(pos), fixed_mut(vel))
-            }
-            fn contact_kinematics(&self, ws: &mut TrigCache, q: &[f64], u: &[f64], pos: &mut [f64], vel: &mut [f64], poses: &mut [f64]) {
-                let q = fixed(q);
-                #module::contact_kinematics_with_trig(#param ws.of(q), q, fixed(u), fixed_mut(pos), fixed_mut(vel), fixed_mut(poses))
-            }
-            fn energy(&self, ws: &mut TrigCache, q: &[f64], u: &[f64]) -> (f64, f64) {
-                let q = fixed(q);
-                #module::energy_with_trig(#param ws.of(q), q, fixed(u))
-            }
-        }
+        stance_runtime::impl_generated_dynamics!(#ty, functions: #module, #parameters sizes: SIZES, workspace: TrigCache);
     }
 }
 
@@ -530,8 +503,8 @@ pub fn generate(model: &Model) -> Generated {
     let segment_names = model.segments.iter().map(|s| s.name.as_str());
     let contact_names = model.contact_points.iter().map(|c| c.name.as_str());
     let name = &model.name;
-    let folded_impl = dynamics_impl(quote!(Folded), quote!(folded), quote!());
-    let param_impl = dynamics_impl(quote!(Param), quote!(param), quote!(&self.p,));
+    let folded_impl = dynamics_impl("Folded", "folded", None);
+    let param_impl = dynamics_impl("Param", "param", Some("p"));
     let tokens = quote! {
         #[allow(clippy::all, clippy::pedantic, clippy::nursery, unused_parens)]
         pub mod #module {
@@ -561,14 +534,6 @@ pub fn generate(model: &Model) -> Generated {
             /// Every state index with its joint, axis and sign.
             #table
             #trig
-
-            fn fixed<const N: usize>(x: &[f64]) -> &[f64; N] {
-                x.try_into().unwrap_or_else(|_| panic!("expected {} values, got {}", N, x.len()))
-            }
-            fn fixed_mut<const N: usize>(x: &mut [f64]) -> &mut [f64; N] {
-                let len = x.len();
-                x.try_into().unwrap_or_else(|_| panic!("expected {} values, got {}", N, len))
-            }
 
             /// Masses, inertias and lengths folded in as literals.
             pub mod folded {
