@@ -17,7 +17,10 @@ fn main() {
     let mut names = vec![];
     for file in &files {
         println!("cargo:rerun-if-changed={}", file.display());
-        let model = stance_model::Model::load(file).unwrap_or_else(|e| panic!("\n{e}\n"));
+        let mut model = stance_model::Model::load(file).unwrap_or_else(|e| panic!("\n{e}\n"));
+        // The generated file names its model file relative to the workspace, not by this
+        // machine's absolute path.
+        model.source = format!("model/{}", file.file_name().expect("a file").to_string_lossy());
         out.push_str(&stance_codegen::generate(&model).source);
         let (module, _) = stance_codegen::names(&model);
         names.push(format!("{:?}", model.name));

@@ -84,15 +84,19 @@ fn literal(v: f64) -> TokenStream {
 struct Body {
     tokens: TokenStream,
     names: HashMap<Expr, TokenStream>,
+    /// Every operation of the outputs, the sines and cosines of coordinates included.
     ops: OpCount,
+    /// How many of `ops.trig` are sines and cosines of coordinates, read from the table
+    /// of `trig` instead of computed in the body.
+    table: usize,
 }
 
 impl Body {
     fn new(outputs: &[Expr]) -> Body {
         let order = schedule(outputs);
-        let mut ops = count(&order);
+        let ops = count(&order);
         // Sines and cosines of the coordinates are read from the `trig` table, not computed.
-        ops.trig -= order
+        let table = order
             .iter()
             .filter(|&&e| matches!(node(e), Node::Sin(a) | Node::Cos(a) if matches!(node(a), Node::Input(Input::Q(_)))))
             .count();
@@ -161,7 +165,12 @@ impl Body {
             tokens.extend(quote!(let #ident = #value;));
             names.insert(e, quote!(#ident));
         }
-        Body { tokens, names, ops }
+        Body {
+            tokens,
+            names,
+            ops,
+            table,
+        }
     }
 
     fn value(&self, e: Expr) -> TokenStream {
@@ -221,16 +230,29 @@ struct Signature {
     call: TokenStream,
 }
 
+/// `name_with_trig` (the body, reading the coordinates' sines and cosines from `t`) and
+/// `name` (which computes that table with `trig`, costing `trig_ops`, first).
 fn function(
     variant: Variant,
     sig: &Signature,
     body: Body,
     ret: TokenStream,
+    trig_ops: OpCount,
     report: &mut Vec<FunctionReport>,
 ) -> TokenStream {
     let name = Ident::new(sig.name, Span::call_site());
     let doc = sig.doc;
-    let ops = format!(" Operation count: {}.", body.ops);
+    let ops = if body.table > 0 {
+        format!(
+            " Operation count: {}; the {} sines and cosines of coordinates among them are read from `t` ([`trig`] computes them).",
+            body.ops, body.table
+        )
+    } else {
+        format!(" Operation count: {}.", body.ops)
+    };
+    let mut wrapper_ops = body.ops;
+    wrapper_ops.trig = wrapper_ops.trig - body.table + trig_ops.trig;
+    let wrapper_ops = format!(" Operation count: {wrapper_ops}, [`trig`] included.");
     report.push(FunctionReport {
         variant,
         name: sig.name,
@@ -262,6 +284,7 @@ fn function(
         #[doc = #doc]
         #[doc = ""]
         #[doc = #wrapper_doc]
+        #[doc = #wrapper_ops]
         pub fn #name(#param #args) #ret {
             let mut t = [0.0; 2 * NQ];
             trig(q, &mut t);
@@ -277,6 +300,7 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
         Variant::Folded => Values::<Expr>::folded(model),
         Variant::Param => Values::<Expr>::parametric(model),
     };
+    let trig_ops = trig_count(model);
     let mut out = TokenStream::new();
     let mut emit = |sig: Signature,
                     outputs: Vec<(&str, Vec<Expr>)>,
@@ -299,7 +323,7 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
             }
             None => quote!(),
         };
-        out.extend(function(variant, &sig, body, ret_ty, report));
+        out.extend(function(variant, &sig, body, ret_ty, trig_ops, report));
     };
     let tf = f::transforms(model, &vals, &s.q);
     emit(
@@ -433,17 +457,34 @@ fn dynamics_impl(ty: &str, module: &str, parameters: Option<&str>) -> TokenStrea
     }
 }
 
-/// `trig(q, t)`: sine and cosine of every revolute coordinate, and the per-thread cache
-/// that lets the functions of one state share them.
-fn trig_table(model: &Model) -> TokenStream {
-    let revolute: Vec<usize> = model
+/// The cost of `trig`: a sine and a cosine per revolute coordinate.
+fn trig_count(model: &Model) -> OpCount {
+    OpCount {
+        trig: 2 * revolute(model).len(),
+        ..OpCount::default()
+    }
+}
+
+/// The revolute coordinates, whose sines and cosines `trig` computes.
+fn revolute(model: &Model) -> Vec<usize> {
+    model
         .coordinates
         .iter()
         .enumerate()
         .filter(|(_, c)| c.kind == AxisKind::Revolute)
         .map(|(i, _)| i)
-        .collect();
+        .collect()
+}
+
+/// `trig(q, t)`: sine and cosine of every revolute coordinate, and the per-thread cache
+/// that lets the functions of one state share them.
+fn trig_table(model: &Model) -> TokenStream {
+    let revolute = revolute(model);
     let nrev = revolute.len();
+    let ops = format!(
+        " Operation count: {}: one `sin_cos` per revolute coordinate.",
+        trig_count(model)
+    );
     let stores = revolute.iter().map(|&j| {
         let (s, c) = (2 * j, 2 * j + 1);
         quote!(let (s, c) = q[#j].sin_cos(); t[#s] = s; t[#c] = c;)
@@ -452,6 +493,8 @@ fn trig_table(model: &Model) -> TokenStream {
         /// The revolute coordinates, whose sines and cosines the functions use.
         pub const REVOLUTE: [usize; #nrev] = [#(#revolute),*];
         /// `t[2 j]`, `t[2 j + 1]`: sine and cosine of coordinate j (zero for prismatic ones).
+        #[doc = ""]
+        #[doc = #ops]
         pub fn trig(q: &[f64; NQ], t: &mut [f64; 2 * NQ]) {
             #(#stores)*
         }
@@ -598,7 +641,8 @@ fn header(model: &Model, report: &[FunctionReport]) -> String {
             c.positive
         ));
     }
-    h.push_str("//\n// Operation counts:\n");
+    h.push_str("//\n// Operation counts (sines and cosines of coordinates included: trig computes them once per state):\n");
+    h.push_str(&format!("//   trig: {}\n", trig_count(model)));
     for r in report {
         h.push_str(&format!("//   {:?}::{}: {}\n", r.variant, r.name, r.ops));
     }
