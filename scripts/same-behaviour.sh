@@ -1,16 +1,19 @@
 #!/usr/bin/env bash
-# Checks that a refactoring changed no result: builds BASE (default: the last commit before
-# the library/CLI split of issue 10) and the working tree, runs with each the bundled
+# Checks that a refactoring changed no result: builds BASE (default: HEAD, the last commit)
+# and the working tree, runs with each the bundled
 # simulation, the pipeline (quick fit and validation) and a small Monte Carlo, and compares
 # every output file byte for byte. Lines that report their own run time (wall-clock ms,
 # simulations per second) are the only ones left out; the script names them.
 #
 #   scripts/same-behaviour.sh [BASE_REV]      # exit 0: identical
 #
+# Issue 10's layout refactoring was checked against d7565ee (before it) up to the commit
+# that regenerated the synthetic data set, and against 06c8407 after it.
+#
 # The base build lives in ${STANCE_BASE_DIR:-/tmp/stance-base} (kept between runs).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
-base_rev=${1:-d7565ee}
+base_rev=${1:-HEAD}
 base_dir=${STANCE_BASE_DIR:-/tmp/stance-base}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT

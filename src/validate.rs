@@ -6,6 +6,7 @@ use crate::fit::problem::{rms_over_sd, simulated_variables, Problem};
 use crate::fit::run::{fit_speed_filter_note, fitted_parameters};
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
+use crate::simulation::Engine;
 use crate::plot::{figure, panel, COLORS};
 use crate::simulation::knee_peaks;
 use crate::trials::{
@@ -383,23 +384,20 @@ pub fn run(
 ) -> crate::Result<PathBuf> {
     let model = crate::load_model(model_path)?;
     let x = fitted_parameters(fit_json)?;
-    struct Go<'a>(
-        &'a Model,
-        &'a Path,
-        &'a [f64],
-        &'a Path,
-        &'a Path,
-        Option<f64>,
-        &'a dyn Monitor,
-    );
-    impl stance_generated::Visitor for Go<'_> {
-        type Output = Result<PathBuf, String>;
-        fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
-            validate_with(self.0, d, self.1, self.2, self.3, self.4, self.5, self.6)
-        }
+    let engine = Engine::for_model(&model);
+    if let Some(note) = engine.note() {
+        monitor.note(&format!("note: {note}; validating with the generic dynamics"));
     }
-    let go = Go(&model, dataset, &x, fit_json, out, speed_filter_hz, monitor);
-    Ok(stance_generated::visit_or_generic(&model, go)??)
+    Ok(validate_with(
+        &model,
+        &engine,
+        dataset,
+        &x,
+        fit_json,
+        out,
+        speed_filter_hz,
+        monitor,
+    )?)
 }
 
 #[allow(clippy::too_many_arguments)]

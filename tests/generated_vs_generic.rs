@@ -241,27 +241,3 @@ fn trig_cache_follows_the_state() {
         );
     }
 }
-
-/// The dynamics type a visitor is handed.
-struct Which;
-
-impl stance_generated::Visitor for Which {
-    type Output = &'static str;
-    fn visit<D: Dynamics>(self, _: &D) -> &'static str {
-        std::any::type_name::<D>()
-    }
-}
-
-/// A model file with the numbers the code was generated from runs on the folded code
-/// (faster); the same tree with other numbers on the runtime-parameter code.
-#[test]
-fn visit_picks_folded_code_for_the_generated_numbers_and_param_otherwise() {
-    let base = reference();
-    let picked = stance_generated::visit_or_generic(&base, Which).unwrap();
-    assert!(picked.ends_with("::Folded"), "{picked}");
-    let mut spec = base.file.clone();
-    spec.segments[0].mass *= 1.01;
-    let other = Model::from_yaml(&serde_yaml::to_string(&spec).unwrap(), "heavier").unwrap();
-    let picked = stance_generated::visit_or_generic(&other, Which).unwrap();
-    assert!(picked.ends_with("::Param"), "{picked}");
-}

@@ -431,16 +431,7 @@ fn zero_sd_scale_reproduces_the_fitted_simulation() {
         .output()
         .unwrap());
     let model = model();
-    struct Go<'a>(&'a Model);
-    impl stance_generated::Visitor for Go<'_> {
-        type Output = [f64; 6];
-        fn visit<D: Dynamics>(self, d: &D) -> [f64; 6] {
-            direct_peaks(self.0, d)
-        }
-    }
-    let want = stance_generated::visit_param(&model, Go(&model))
-        .unwrap()
-        .unwrap();
+    let want = direct_peaks(&model, &stance_generated::Engine::for_model(&model));
     let text = String::from_utf8(read(&out.join("samples.csv"))).unwrap();
     for line in text.lines().skip(1) {
         let f = split_fields(line);

@@ -36,7 +36,7 @@ fn bundled_sidestep_is_physical() {
         load_inputs(&bundled::model(), &bundled::sidestep_controls(), &bundled::sidestep_heelstrike()).unwrap();
     let o = simulate(&model, &heel, &cfg).unwrap();
     let t = &o.traj;
-    assert_eq!(o.engine, "generated");
+    assert_eq!(o.engine, stance::simulation::EngineKind::Folded);
     assert_eq!(t.len(), 201, "a sample every 1 ms over 0..200 ms");
 
     // No NaN anywhere.

@@ -187,28 +187,3 @@ fn a_workspace_of_another_engine_is_refused() {
     let mut m = vec![0.0; 1];
     other.mass_matrix(&mut e.workspace(), &[0.0], &mut m);
 }
-
-/// The visitor of today's call sites picks what the engine picks.
-#[test]
-fn visit_param_agrees_with_for_model() {
-    struct Which;
-    impl stance_generated::Visitor for Which {
-        type Output = &'static str;
-        fn visit<D: Dynamics>(self, _: &D) -> &'static str {
-            std::any::type_name::<D>()
-        }
-    }
-    let picked = stance_generated::visit_param(&load("mclean2003"), Which)
-        .unwrap()
-        .unwrap();
-    assert!(picked.ends_with("mclean2003::Folded"), "{picked}");
-    let picked = stance_generated::visit_param(&heavier(), Which)
-        .unwrap()
-        .unwrap();
-    assert!(picked.ends_with("mclean2003::Param"), "{picked}");
-    let mut m = load("double_pendulum");
-    m.name = "hinge".into();
-    assert!(stance_generated::visit_param(&m, Which).unwrap().is_err());
-    m.name = "nobody".into();
-    assert!(stance_generated::visit_param(&m, Which).is_none());
-}

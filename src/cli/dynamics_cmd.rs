@@ -3,6 +3,7 @@
 use crate::load_model as load;
 use serde_json::{json, Map, Value};
 use stance_model::Model;
+use stance_generated::Engine;
 use stance_runtime::{Dynamics, GenericDynamics};
 use std::path::Path;
 
@@ -157,25 +158,20 @@ fn evaluate<D: Dynamics>(d: &D, model: &Model, s: &State, engine: &str) -> Value
     Value::Object(out)
 }
 
-struct Evaluate<'a> {
-    model: &'a Model,
-    state: &'a State,
-}
-
-impl stance_generated::Visitor for Evaluate<'_> {
-    type Output = Value;
-    fn visit<D: Dynamics>(self, d: &D) -> Value {
-        evaluate(d, self.model, self.state, "generated")
-    }
-}
-
 pub fn run(model_path: &Path, state_path: &Path, engine: &str) -> Result<(), String> {
     let model = load(model_path)?;
     let state = read_state(state_path, &model)?;
     let value = match engine {
         "generic" => evaluate(&GenericDynamics::new(model.clone()), &model, &state, "generic"),
-        "generated" => stance_generated::visit_param(&model, Evaluate { model: &model, state: &state })
-            .ok_or_else(|| format!("no generated code for a model named '{}': put its file in model/ and rebuild, or use --engine generic", model.name))??,
+        "generated" => {
+            let engine = Engine::for_model(&model);
+            if let Some(note) = engine.note() {
+                return Err(format!(
+                    "{note}: put its file in model/ and rebuild, or use --engine generic"
+                ));
+            }
+            evaluate(&engine, &model, &state, "generated")
+        }
         other => return Err(format!("unknown engine '{other}': use generic or generated")),
     };
     println!(

@@ -10,6 +10,7 @@ use crate::fit::optimize::{
 use crate::fit::problem::{generic_start, Problem};
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
+use crate::simulation::Engine;
 use crate::trials::{
     read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED,
     SAMPLES,
@@ -207,20 +208,11 @@ fn message(p: &Progress, rate: f64) -> String {
 /// path of `fit.json`.
 pub fn run(opts: &FitOptions, monitor: &dyn Monitor) -> crate::Result<PathBuf> {
     let model = crate::load_model(&opts.model)?;
-    struct Go<'a>(&'a FitOptions, &'a Model, &'a dyn Monitor);
-    impl stance_generated::Visitor for Go<'_> {
-        type Output = Result<PathBuf, String>;
-        fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
-            fit_with(self.0, self.1, d, self.2)
-        }
+    let engine = Engine::for_model(&model);
+    if let Some(note) = engine.note() {
+        monitor.note(&format!("note: {note}; fitting with the generic dynamics"));
     }
-    if !stance_generated::is_generated(&model.name) {
-        monitor.note(&format!(
-            "note: no generated code for model '{}'; fitting with the generic dynamics",
-            model.name
-        ));
-    }
-    Ok(stance_generated::visit_or_generic(&model, Go(opts, &model, monitor))??)
+    Ok(fit_with(opts, &model, &engine, monitor)?)
 }
 
 fn fit_with<D: Dynamics>(

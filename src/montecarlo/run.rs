@@ -10,6 +10,7 @@ use crate::hash::hash_f64;
 use crate::fit::problem::Problem;
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
+use crate::simulation::Engine;
 use crate::montecarlo::report::{summary_lines, write_report, Timing};
 use crate::montecarlo::table::{
     format_row, header, Manifest, PerturbedEntry, ResultsFile, FORMAT, RUN_JSON,
@@ -92,20 +93,11 @@ pub fn run(opts: &MonteCarloOptions, monitor: &dyn Monitor) -> crate::Result<Pat
     check_options(opts)?;
     let model = crate::load_model(&opts.model)?;
     let x = fitted_parameters(&opts.fit)?;
-    struct Go<'a>(&'a MonteCarloOptions, &'a Model, &'a [f64], &'a dyn Monitor);
-    impl stance_generated::Visitor for Go<'_> {
-        type Output = Result<PathBuf, String>;
-        fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
-            run_with(self.0, self.1, d, self.2, self.3)
-        }
+    let engine = Engine::for_model(&model);
+    if let Some(note) = engine.note() {
+        monitor.note(&format!("note: {note}; simulating with the generic dynamics"));
     }
-    if !stance_generated::is_generated(&model.name) {
-        monitor.note(&format!(
-            "note: no generated code for model '{}'; simulating with the generic dynamics",
-            model.name
-        ));
-    }
-    Ok(stance_generated::visit_or_generic(&model, Go(opts, &model, &x, monitor))??)
+    Ok(run_with(opts, &model, &engine, &x, monitor)?)
 }
 
 /// The mean heel-strike state and every perturbed variable's name, mean and SD, hashed.

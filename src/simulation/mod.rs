@@ -13,7 +13,9 @@ use crate::Result;
 use stance_model::Model;
 use stance_runtime::contact::centre_of_pressure;
 use stance_runtime::simulate::{RunConfig, SimulationError, Simulator, Trajectory};
-use stance_runtime::{Dynamics, GenericDynamics, Stats};
+use stance_runtime::{Dynamics, Stats};
+
+pub use stance_generated::{Engine, EngineKind};
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
@@ -28,8 +30,8 @@ pub struct Simulation {
     pub free_moment: Vec<f64>,
     /// Per sample: height of the lowest contact point, m (negative: below the floor).
     pub lowest_contact_z: Vec<f64>,
-    /// `generated` or `generic`.
-    pub engine: &'static str,
+    /// The engine that ran it.
+    pub engine: EngineKind,
     /// Wall-clock time of the integration, s.
     pub seconds: f64,
 }
@@ -46,7 +48,7 @@ pub fn simulate_with<D: Dynamics>(
     model: &Model,
     heel: &HeelStrike,
     cfg: &RunConfig,
-    engine: &'static str,
+    engine: EngineKind,
 ) -> Result<Simulation, SimulationError> {
     let mut sim = Simulator::new(model, dynamics);
     let mut traj = Trajectory::default();
@@ -87,60 +89,24 @@ pub fn simulate_with<D: Dynamics>(
     Ok(out)
 }
 
-struct Run<'a> {
-    model: &'a Model,
-    heel: &'a HeelStrike,
-    cfg: &'a RunConfig,
-}
-
-impl stance_generated::Visitor for Run<'_> {
-    type Output = Result<Simulation, SimulationError>;
-    fn visit<D: Dynamics>(self, d: &D) -> Self::Output {
-        simulate_with(d, self.model, self.heel, self.cfg, "generated")
-    }
-}
-
-/// Simulates with the generated code of the model (with this model's numbers), or with
-/// the generic dynamics when no code was generated for a model of that name or that code
-/// does not fit the file's tree (see [`engine_note`]).
+/// Simulates with the model's engine ([`Engine::for_model`]: its generated code with this
+/// model's numbers, or the generic dynamics when no code was generated for a model of that
+/// name or that code does not fit the file's tree; see [`engine_note`]).
 pub fn simulate(
     model: &Model,
     heel: &HeelStrike,
     cfg: &RunConfig,
 ) -> Result<Simulation, SimulationError> {
-    match stance_generated::visit_param(model, Run { model, heel, cfg }) {
-        Some(Ok(r)) => r,
-        _ => simulate_with(
-            &GenericDynamics::new(model.clone()),
-            model,
-            heel,
-            cfg,
-            "generic",
-        ),
-    }
+    let engine = Engine::for_model(model);
+    simulate_with(&engine, model, heel, cfg, engine.kind())
 }
-/// Why [`simulate`] falls back to the generic dynamics for `model`, or `None` if it uses
-/// the generated code.
+
+/// Why the simulation of `model` runs the generic dynamics, or `None` if it runs generated
+/// code.
 pub fn engine_note(model: &Model) -> Option<String> {
-    match stance_generated::visit_param(model, NoOp) {
-        Some(Ok(())) => None,
-        Some(Err(e)) => Some(format!(
-            "the generated code for '{}' does not fit this file ({e}); simulating with the generic (Featherstone) dynamics",
-            model.name
-        )),
-        None => Some(format!(
-            "no generated code for a model named '{}'; simulating with the generic (Featherstone) dynamics",
-            model.name
-        )),
-    }
-}
-
-/// Visits nothing: tells whether generated code exists for a model.
-struct NoOp;
-
-impl stance_generated::Visitor for NoOp {
-    type Output = ();
-    fn visit<D: Dynamics>(self, _: &D) {}
+    Engine::for_model(model)
+        .note()
+        .map(|n| format!("{n}; simulating with the generic (Featherstone) dynamics"))
 }
 
 /// Model, heel-strike state and run configuration read from their files.
