@@ -268,6 +268,12 @@ impl Model {
         self.coordinates.iter().position(|c| c.name == name)
     }
 
+    /// The walk up the kinematic tree from `link`: the link itself, then its parent,
+    /// and so on up to the root link.
+    pub fn ancestors(&self, link: usize) -> impl Iterator<Item = usize> + '_ {
+        std::iter::successors(Some(link), move |&l| self.links[l].parent)
+    }
+
     /// Parent coordinate of each coordinate in the tree of DOFs (None at the root).
     /// Always less than the coordinate's own index.
     pub fn dof_parents(&self) -> Vec<Option<usize>> {

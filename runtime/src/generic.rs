@@ -220,10 +220,10 @@ impl GenericDynamics {
         let links = &self.model.links;
         let mut f = ws.inertia[i] * self.axis[i];
         m[d * n + d] = self.axis[i].dot(&f);
-        let mut j = i;
-        while let Some(p) = links[j].parent {
-            f = ws.x_up[j].transpose() * f;
-            j = p;
+        let mut child = i;
+        for j in self.model.ancestors(i).skip(1) {
+            f = ws.x_up[child].transpose() * f;
+            child = j;
             if let Some(dj) = links[j].dof {
                 let h = self.axis[j].dot(&f);
                 m[d * n + dj] = h;

@@ -370,16 +370,11 @@ fn hold_still(cfg: &RunConfig, nq: usize, u: &mut [f64]) -> Result<(), Simulatio
 /// The root prismatic coordinate along world z, which places the model vertically.
 pub fn vertical_coordinate(model: &Model) -> Option<usize> {
     model.coordinates.iter().position(|c| {
-        let mut link = Some(c.link);
-        while let Some(l) = link {
-            if !matches!(model.links[l].motion, Motion::Prismatic(_) | Motion::Fixed)
-                || model.links[l].rotation != nalgebra::Matrix3::identity()
-            {
-                return false;
-            }
-            link = model.links[l].parent;
-        }
-        c.kind == AxisKind::Prismatic && (c.axis - nalgebra::Vector3::z()).norm() < 1e-12
+        model.ancestors(c.link).all(|l| {
+            matches!(model.links[l].motion, Motion::Prismatic(_) | Motion::Fixed)
+                && model.links[l].rotation == nalgebra::Matrix3::identity()
+        }) && c.kind == AxisKind::Prismatic
+            && (c.axis - nalgebra::Vector3::z()).norm() < 1e-12
     })
 }
 

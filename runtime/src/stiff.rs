@@ -134,12 +134,10 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
         let nm = s.nmuscle;
         let mut moves = vec![false; nq];
         for g in &model.contacts {
-            let mut link = Some(model.segments[g.segment].link);
-            while let Some(l) = link {
+            for l in model.ancestors(model.segments[g.segment].link) {
                 if let Some(d) = model.links[l].dof {
                     moves[d] = true;
                 }
-                link = model.links[l].parent;
             }
         }
         let movers: Vec<usize> = (0..nq).filter(|&k| moves[k]).collect();
@@ -147,12 +145,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
             .contacts
             .iter()
             .map(|g| {
-                let mut chain = vec![];
-                let mut link = Some(model.segments[g.segment].link);
-                while let Some(l) = link {
-                    chain.push(l);
-                    link = model.links[l].parent;
-                }
+                let mut chain: Vec<usize> = model.ancestors(model.segments[g.segment].link).collect();
                 chain.reverse();
                 chain
             })

@@ -549,9 +549,12 @@ fn placement_between(
     k: usize,
     last: usize,
 ) -> (Matrix3<f64>, Vector3<f64>) {
+    assert!(
+        model.ancestors(last).any(|l| l == k),
+        "k is an ancestor of last"
+    );
     let (mut rot, mut pos) = (Matrix3::identity(), Vector3::zeros());
-    let mut link = last;
-    while link != k {
+    for link in model.ancestors(last).take_while(|&l| l != k) {
         let l = &model.links[link];
         let qi = l.dof.map_or(0.0, |d| q[d]);
         let (r, p) = match l.motion {
@@ -567,7 +570,6 @@ fn placement_between(
         // Compose parent-from-link onto link-from-last.
         pos = p + r * pos;
         rot = r * rot;
-        link = l.parent.expect("k is an ancestor of last");
     }
     (rot, pos)
 }
