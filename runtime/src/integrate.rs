@@ -560,32 +560,7 @@ pub(crate) fn initial_step<F: FnMut(f64, &[f64], &mut [f64])>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::alloc::{GlobalAlloc, Layout, System};
-    use std::cell::Cell;
-
-    /// Counts allocations per thread (the harness's other threads do not count).
-    struct Counting;
-
-    thread_local! {
-        static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-    }
-
-    unsafe impl GlobalAlloc for Counting {
-        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-            ALLOCATIONS.with(|a| a.set(a.get() + 1));
-            System.alloc(layout)
-        }
-        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, size: usize) -> *mut u8 {
-            ALLOCATIONS.with(|a| a.set(a.get() + 1));
-            System.realloc(ptr, layout, size)
-        }
-        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-            System.dealloc(ptr, layout)
-        }
-    }
-
-    #[global_allocator]
-    static GLOBAL: Counting = Counting;
+    use crate::alloc_count::allocations;
 
     fn tight() -> Tolerances {
         Tolerances::new(1e-12, 1e-14)
@@ -807,7 +782,7 @@ mod tests {
         let mut integ = Integrator::new(2);
         let mut y = [1.0, 0.0];
         let mut outputs = 0;
-        let before = ALLOCATIONS.with(Cell::get);
+        let before = allocations();
         let result = integ.integrate(
             oscillator(2.0),
             0.0,
@@ -817,14 +792,14 @@ mod tests {
             Some(0.1),
             |_, _| outputs += 1,
         );
-        let count = ALLOCATIONS.with(Cell::get) - before;
+        let count = allocations() - before;
         assert!(result.is_ok());
         assert_eq!(count, 0, "integrate allocated {count} times");
         assert_eq!(outputs, 31);
         // The counter works.
-        let before = ALLOCATIONS.with(Cell::get);
+        let before = allocations();
         drop(std::hint::black_box(vec![1u8; 64]));
-        assert!(ALLOCATIONS.with(Cell::get) > before);
+        assert!(allocations() > before);
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! Runtime: the trait through which everything sees a model's dynamics, and the generic
 //! (run-time, Featherstone) implementation of it.
 
+pub mod alloc_count;
 pub mod contact;
 pub mod dynamics;
 pub mod generic;
