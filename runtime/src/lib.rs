@@ -2,6 +2,7 @@
 //! (run-time, Featherstone) implementation of it.
 
 pub mod alloc_count;
+pub mod config;
 pub mod contact;
 pub mod dynamics;
 pub mod generic;

@@ -58,7 +58,7 @@
 use crate::contact::{contact_forces, friction_coefficient};
 use crate::muscle::{contraction_velocity, muscle_length, MuscleConstants, C1, C2};
 use crate::rosenbrock::WSolver;
-use crate::simulate::RunConfig;
+use crate::config::RunConfig;
 use crate::Dynamics;
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 use stance_model::{FrictionMode, Model, Motion, MuLoad};
