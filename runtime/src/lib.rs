@@ -7,6 +7,7 @@ pub mod contact;
 pub mod dynamics;
 pub mod generic;
 pub mod integrate;
+mod linalg;
 pub mod muscle;
 pub mod rosenbrock;
 pub mod simulate;

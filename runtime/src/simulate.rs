@@ -12,7 +12,8 @@ use crate::muscle::{
     MuscleConstants, MuscleError,
 };
 use crate::rosenbrock::Rosenbrock;
-use crate::stiff::{cholesky_in_place, cholesky_solve, StiffSolver};
+use crate::linalg::{cholesky_in_place, cholesky_solve};
+use crate::stiff::StiffSolver;
 use crate::Dynamics;
 use stance_model::{AxisKind, Model, Motion};
 use std::fmt;
