@@ -2,6 +2,7 @@
 //! tolerances, wobbling parameters, duration, output interval and locked coordinates.
 
 use crate::integrate::Tolerances;
+use crate::wobbling::SpringDamper;
 use stance_model::Model;
 
 /// Times (s) of the stimulation nodes of every control group.
@@ -101,7 +102,7 @@ pub struct RunConfig {
     pub controls: Controls,
     /// Per wobbling mass (the model's `wobbling` order): stiffness (N/m) and damping
     /// (N s/m) per host axis. Fitted values of a run replace the model file's.
-    pub wobbling: Vec<([f64; 3], [f64; 3])>,
+    pub wobbling: Vec<SpringDamper>,
     /// Simulated time, s.
     pub duration: f64,
     /// Output interval, s.

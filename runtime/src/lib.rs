@@ -9,9 +9,11 @@ pub mod generic;
 pub mod integrate;
 mod linalg;
 pub mod muscle;
+pub mod rhs;
 pub mod rosenbrock;
 pub mod simulate;
 pub mod stiff;
+pub mod wobbling;
 
 pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
 pub use generic::GenericDynamics;

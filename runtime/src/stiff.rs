@@ -59,6 +59,7 @@ use crate::contact::{contact_forces, friction_coefficient};
 use crate::muscle::{contraction_velocity, muscle_length, MuscleConstants, C1, C2};
 use crate::linalg::{cholesky_in_place, cholesky_solve, dot};
 use crate::rosenbrock::WSolver;
+use crate::wobbling::add_wobbling_damping;
 use crate::config::RunConfig;
 use crate::Dynamics;
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
@@ -261,11 +262,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
                 self.add_group_damping(g, q);
             }
         }
-        for (w, (_, b)) in model.wobbling.iter().zip(&cfg.wobbling) {
-            for (&c, b) in w.coordinates.iter().zip(b) {
-                self.damping[c * nq + c] += b;
-            }
-        }
+        add_wobbling_damping(&model.wobbling, &cfg.wobbling, nq, &mut self.damping);
 
         // A locked coordinate has no dynamics of its own: identity mass row and column,
         // no damping, so its stage increments stay zero.
@@ -535,7 +532,8 @@ impl<D: Dynamics> WSolver for Bound<'_, '_, D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::simulate::{vertical_coordinate, Rhs};
+    use crate::rhs::Rhs;
+    use crate::simulate::vertical_coordinate;
     use crate::GenericDynamics;
     use nalgebra::{DMatrix, DVector};
     use rand::rngs::StdRng;
