@@ -51,13 +51,13 @@ impl Controls {
 /// the time.
 ///
 /// RosenbrockW is the default (see `#[default]` below): code that re-integrates a run
-/// with [`crate::integrate::Integrator`] and expects the simulator's exact trajectory
+/// with [`crate::integrate::dopri5::Integrator`] and expects the simulator's exact trajectory
 /// must set [`Method::DormandPrince`] in its [`RunConfig`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Method {
-    /// Explicit Dormand-Prince 5(4) ([`crate::integrate`]).
+    /// Explicit Dormand-Prince 5(4) ([`crate::integrate::dopri5`]).
     DormandPrince,
-    /// Linearly implicit Rosenbrock-W ROS34PW2 ([`crate::rosenbrock`]) with the
+    /// Linearly implicit Rosenbrock-W ROS34PW2 ([`crate::integrate::rosenbrock`]) with the
     /// structured approximate Jacobian of [`crate::stiff`]. The default: about 2x faster
     /// than Dormand-Prince at matched accuracy on the bundled sidestep (16.9 vs 35.1 ms
     /// with the runtime-parameter code in `tests/stiff_methods.rs`; 11-14 ms folded).

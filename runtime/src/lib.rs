@@ -10,11 +10,14 @@ pub mod integrate;
 mod linalg;
 pub mod muscle;
 pub mod rhs;
-pub mod rosenbrock;
 pub mod simulate;
 pub mod stiff;
 pub mod wobbling;
 
 pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
 pub use generic::GenericDynamics;
-pub use integrate::{IntegrationError, Integrator, Stats, Tolerances};
+pub use integrate::dopri5::Integrator;
+pub use integrate::{IntegrationError, Stats, Tolerances};
+
+// old path, kept until the stance crate imports the new one
+pub use integrate::rosenbrock;

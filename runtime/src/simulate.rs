@@ -3,9 +3,10 @@
 //! [`Trajectory`], the knee load and the ways a run fails. The state layout and the
 //! right-hand side are in [`crate::rhs`].
 
-use crate::integrate::{IntegrationError, Integrator, Stats};
+use crate::integrate::dopri5::Integrator;
+use crate::integrate::{IntegrationError, Stats};
 use crate::muscle::{muscle_length, steady_state_lce, MuscleError};
-use crate::rosenbrock::Rosenbrock;
+use crate::integrate::rosenbrock::Rosenbrock;
 use crate::stiff::StiffSolver;
 use crate::Dynamics;
 use stance_model::{AxisKind, Model, Motion};

@@ -1,4 +1,4 @@
-//! The structured W-matrix of the musculoskeletal system, for [`crate::rosenbrock`].
+//! The structured W-matrix of the musculoskeletal system, for [`crate::integrate::rosenbrock`].
 //!
 //! State `y = [q | u | a | L_CE]` (see [`crate::simulate`]). The approximate Jacobian
 //! keeps only the terms that make the system stiff, and those that come for free:
@@ -58,7 +58,7 @@
 use crate::contact::{contact_forces, friction_coefficient};
 use crate::muscle::{contraction_velocity, muscle_length, MuscleConstants, C1, C2};
 use crate::linalg::{cholesky_in_place, cholesky_solve, dot};
-use crate::rosenbrock::WSolver;
+use crate::integrate::rosenbrock::WSolver;
 use crate::wobbling::add_wobbling_damping;
 use crate::config::RunConfig;
 use crate::Dynamics;

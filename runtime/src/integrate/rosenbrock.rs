@@ -28,17 +28,14 @@
 //! The caller provides the linear solves through [`WSolver`]: `prepare` once per step
 //! attempt at the step's start state and step size, then `solve` once per stage.
 //!
-//! Error control, step-size limits, output-time landing, [`Stats`] and
+//! Error control, step-size limits, output-time landing, the step loop, [`Stats`] and
 //! [`IntegrationError`] are those of [`crate::integrate`] (same [`Tolerances`]); the
 //! controller exponents are for the embedded order 2 (local error estimate O(h^3)).
 //! Right-hand-side calls per step: three stages plus `f` at the accepted new state (the
 //! first stage of the next step), so four per accepted step and three per rejected one.
 //! [`Rosenbrock::integrate`] does not touch the heap.
 
-use crate::integrate::{
-    check_arguments, error_norm, first_non_finite, initial_step, Control, IntegrationError, Stats,
-    StepControl, Tolerances,
-};
+use super::{drive, error_norm, first_non_finite, Control, IntegrationError, Scheme, Stats, Tolerances};
 
 /// Linear solves with the W-matrix `1/(h gamma) I - J` for the caller's approximation
 /// `J` of the Jacobian of the right-hand side.
@@ -348,89 +345,91 @@ impl Rosenbrock {
     /// Integrates `y' = rhs(t, y)` (rhs writes the derivative into its third argument)
     /// from `t0` to exactly `t1`, updating `y` in place, with the W-matrix solves of
     /// `solver`. Outputs, failures and panics are as for
-    /// [`crate::integrate::Integrator::integrate`].
+    /// [`crate::integrate::dopri5::Integrator::integrate`].
     #[allow(clippy::too_many_arguments)]
     pub fn integrate<F, W, O>(
         &mut self,
-        mut rhs: F,
+        rhs: F,
         solver: &mut W,
         t0: f64,
         t1: f64,
         y: &mut [f64],
         tol: &Tolerances,
         out_every: Option<f64>,
-        mut on_output: O,
+        on_output: O,
     ) -> Result<Stats, IntegrationError>
     where
         F: FnMut(f64, &[f64], &mut [f64]),
         W: WSolver,
         O: FnMut(f64, &[f64]),
     {
-        check_arguments(self.n, y, t0, t1, tol, out_every);
         self.prepares = 0;
-        let mut stats = Stats::default();
-        if let Some(index) = first_non_finite(y) {
-            return Err(IntegrationError::NonFinite { t: t0, index });
-        }
-        on_output(t0, y);
-        if t1 == t0 {
-            return Ok(stats);
-        }
+        drive(
+            &mut WithSolver {
+                integrator: self,
+                solver,
+            },
+            rhs,
+            t0,
+            t1,
+            y,
+            tol,
+            out_every,
+            on_output,
+        )
+    }
+}
 
-        rhs(t0, y, &mut self.f0);
-        stats.rhs_calls += 1;
-        if let Some(index) = first_non_finite(&self.f0) {
-            return Err(IntegrationError::NonFinite { t: t0, index });
-        }
+/// A [`Rosenbrock`] integrator with the W-matrix solves of one integration.
+struct WithSolver<'a, W: WSolver> {
+    integrator: &'a mut Rosenbrock,
+    solver: &'a mut W,
+}
 
-        let mut h = if tol.h_init > 0.0 {
-            tol.h_init
-        } else {
+impl<W: WSolver> Scheme for WithSolver<'_, W> {
+    const CONTROL: Control = ROS34PW2_CONTROL;
+    const START_EXPONENT: f64 = 1.0 / 3.0;
+
+    fn len(&self) -> usize {
+        self.integrator.n
+    }
+
+    fn start(&mut self) -> (&mut [f64], &mut [f64], &mut [f64]) {
+        let Rosenbrock {
+            f0, stage, f_new, ..
+        } = &mut *self.integrator;
+        (f0, stage, f_new)
+    }
+
+    fn attempt<F: FnMut(f64, &[f64], &mut [f64])>(
+        &mut self,
+        rhs: &mut F,
+        t: f64,
+        step: f64,
+        t_new: f64,
+        y: &[f64],
+        tol: &Tolerances,
+        stats: &mut Stats,
+    ) -> (f64, Option<usize>) {
+        let integ = &mut *self.integrator;
+        let (mut err, mut non_finite) = integ.attempt(rhs, self.solver, t, step, t_new, y, tol);
+        stats.rhs_calls += STAGES - 1;
+        if err <= 1.0 {
+            // The derivative at the new state is the next step's first stage.
+            rhs(t_new, &integ.y_new, &mut integ.f_new);
             stats.rhs_calls += 1;
-            let Rosenbrock {
-                f0, stage, f_new, ..
-            } = self;
-            initial_step(&mut rhs, t0, y, f0, stage, f_new, tol, t1 - t0, 1.0 / 3.0)
-        }
-        .clamp(tol.h_min, tol.h_max);
-
-        let mut t = t0;
-        let mut control = StepControl::new(ROS34PW2_CONTROL, tol, t0, t1, out_every);
-        while t < t1 {
-            let target = control.target();
-            while t < target {
-                let (step, t_new, landing) = control.attempt(t, h, target)?;
-
-                let (mut err, mut non_finite) =
-                    self.attempt(&mut rhs, solver, t, step, t_new, y, tol);
-                stats.rhs_calls += STAGES - 1;
-                if err <= 1.0 {
-                    // The derivative at the new state is the next step's first stage.
-                    rhs(t_new, &self.y_new, &mut self.f_new);
-                    stats.rhs_calls += 1;
-                    if let Some(index) = first_non_finite(&self.f_new) {
-                        err = f64::INFINITY;
-                        non_finite = Some(index);
-                    }
-                }
-
-                if err <= 1.0 {
-                    h = control.accepted(err, step, h, landing);
-                    t = t_new;
-                    y.copy_from_slice(&self.y_new);
-                    std::mem::swap(&mut self.f0, &mut self.f_new);
-                    stats.steps += 1;
-                    if out_every.is_none() || landing {
-                        on_output(t, y);
-                    }
-                } else {
-                    stats.rejected += 1;
-                    h = control.rejected(t, err, non_finite, step)?;
-                }
+            if let Some(index) = first_non_finite(&integ.f_new) {
+                err = f64::INFINITY;
+                non_finite = Some(index);
             }
-            control.target_reached();
         }
-        Ok(stats)
+        (err, non_finite)
+    }
+
+    fn accept(&mut self, y: &mut [f64]) {
+        let integ = &mut *self.integrator;
+        y.copy_from_slice(&integ.y_new);
+        std::mem::swap(&mut integ.f0, &mut integ.f_new);
     }
 }
 
@@ -438,7 +437,7 @@ impl Rosenbrock {
 #[allow(clippy::needless_range_loop)] // index loops mirror the tableau notation
 mod tests {
     use super::*;
-    use crate::integrate::Integrator;
+    use crate::integrate::dopri5::Integrator;
 
     type M4 = [[f64; STAGES]; STAGES];
 
