@@ -58,7 +58,7 @@ pub enum Method {
     /// Explicit Dormand-Prince 5(4) ([`crate::integrate::dopri5`]).
     DormandPrince,
     /// Linearly implicit Rosenbrock-W ROS34PW2 ([`crate::integrate::rosenbrock`]) with the
-    /// structured approximate Jacobian of [`crate::stiff`]. The default: about 2x faster
+    /// structured approximate Jacobian of [`crate::jacobian`]. The default: about 2x faster
     /// than Dormand-Prince at matched accuracy on the bundled sidestep (16.9 vs 35.1 ms
     /// with the runtime-parameter code in `tests/stiff_methods.rs`; 11-14 ms folded).
     #[default]
@@ -76,7 +76,7 @@ impl Method {
     /// +-50 deg/s, pelvis speeds +-0.3 m/s). Dormand-Prince keeps its rel 1e-6, abs 1e-8
     /// (0 of 40 beyond 0.1 %; 3 at 1e-5, 14 at 1e-4). RosenbrockW: rel 3e-5, abs 3e-7
     /// (one Jacobian per step: 0 of 40, worst 5.8e-4; 2 of 40 at 5e-5 and at 1e-4. With
-    /// the default one per [`crate::stiff::JACOBIAN_REUSE`] = 5 steps, 12 % faster: 1 of
+    /// the default one per [`crate::jacobian::JACOBIAN_REUSE`] = 5 steps, 12 % faster: 1 of
     /// 40, heel strike 13's internal-rotation peak at 1.35e-3, a peak that converges
     /// erratically under either setting: 5.8e-4 / 1.35e-3 at rel 3e-5, 7.7e-4 / 1.8e-3
     /// at 1e-5, 8.5e-5 / 2.3e-4 at 3e-6 for reuse 1 / 5). The bundled run alone would

@@ -7,11 +7,11 @@ pub mod contact;
 pub mod dynamics;
 pub mod generic;
 pub mod integrate;
+pub mod jacobian;
 mod linalg;
 pub mod muscle;
 pub mod rhs;
 pub mod simulate;
-pub mod stiff;
 pub mod wobbling;
 
 pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
@@ -21,3 +21,5 @@ pub use integrate::{IntegrationError, Stats, Tolerances};
 
 // old path, kept until the stance crate imports the new one
 pub use integrate::rosenbrock;
+// old path, kept until the stance crate imports the new one
+pub use jacobian as stiff;

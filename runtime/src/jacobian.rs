@@ -1,6 +1,7 @@
-//! The structured W-matrix of the musculoskeletal system, for [`crate::integrate::rosenbrock`].
+//! The structured approximate Jacobian of the musculoskeletal system and its W-matrix
+//! solver [`StiffSolver`], for [`crate::integrate::rosenbrock`].
 //!
-//! State `y = [q | u | a | L_CE]` (see [`crate::simulate`]). The approximate Jacobian
+//! State `y = [q | u | a | L_CE]` (see [`crate::rhs`]). The approximate Jacobian
 //! keeps only the terms that make the system stiff, and those that come for free:
 //!
 //! ```text
