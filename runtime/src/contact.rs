@@ -68,6 +68,17 @@ pub fn vertical_force(stiffness: f64, damping: f64, z: f64, vz: f64) -> f64 {
     }
 }
 
+/// The damping of [`vertical_force`], -dF_z/dv_z (N s/m): `damping` d while the force
+/// is positive, 0 where it is zero (no contact, or clamped at 0 while rebounding).
+#[inline]
+pub fn vertical_force_damping(stiffness: f64, damping: f64, z: f64, vz: f64) -> f64 {
+    if vertical_force(stiffness, damping, z, vz) > 0.0 {
+        damping * (-z)
+    } else {
+        0.0
+    }
+}
+
 /// Friction coefficient mu = 1 - exp(-load / f0) for a vertical `load` in N. It is 0 for
 /// load <= 0, and 1 for any positive load when f0 <= 0.
 #[inline]
@@ -78,6 +89,17 @@ pub fn friction_coefficient(load: f64, f0: f64) -> f64 {
         1.0
     } else {
         -(-load / f0).exp_m1()
+    }
+}
+
+/// The friction coefficient of one element of `group` under its [`MuLoad`]: the
+/// group's `mu_total` (see [`ContactSummary::mu_total`]) for [`MuLoad::Total`], that of
+/// the element's own vertical force `fz` (N) for [`MuLoad::Element`].
+#[inline]
+pub fn element_friction_coefficient(group: &ContactGroup, mu_total: f64, fz: f64) -> f64 {
+    match group.mu_load {
+        MuLoad::Total => mu_total,
+        MuLoad::Element => friction_coefficient(fz, group.friction_f0),
     }
 }
 
@@ -105,6 +127,38 @@ pub fn friction_force(
             } else {
                 let s = limit / speed;
                 [-s * vx, -s * vy]
+            }
+        }
+    }
+}
+
+/// The damping of [`friction_force`] per horizontal axis, (-dF_x/dv_x, -dF_y/dv_y)
+/// (N s/m): `friction_damping` on an axis whose force is viscous (in the band,
+/// b_f |v| <= `limit` with `limit` > 0), 0 where it saturates. [`FrictionMode::PerAxis`]
+/// tests each axis's speed, [`FrictionMode::Vector`] the horizontal speed for both.
+/// That is the exact derivative for per-axis friction and for vector friction in the
+/// band; for saturated vector friction it leaves out the turning of the force with the
+/// velocity's direction, -limit / |v| (I - v v^T / |v|^2), which is not stiff.
+#[inline]
+pub fn friction_force_damping(
+    mode: FrictionMode,
+    friction_damping: f64,
+    limit: f64,
+    vx: f64,
+    vy: f64,
+) -> [f64; 2] {
+    let bf = friction_damping;
+    let band = |v: f64| limit > 0.0 && bf * v.abs() <= limit;
+    match mode {
+        FrictionMode::PerAxis => [
+            if band(vx) { bf } else { 0.0 },
+            if band(vy) { bf } else { 0.0 },
+        ],
+        FrictionMode::Vector => {
+            if band(vx.hypot(vy)) {
+                [bf, bf]
+            } else {
+                [0.0, 0.0]
             }
         }
     }
@@ -153,10 +207,7 @@ pub fn contact_forces(
     let mut total_y = 0.0;
     for &i in &group.points {
         let fz = forces[3 * i + 2];
-        let mu = match group.mu_load {
-            MuLoad::Total => mu_total,
-            MuLoad::Element => friction_coefficient(fz, group.friction_f0),
-        };
+        let mu = element_friction_coefficient(group, mu_total, fz);
         let [fx, fy] = friction_force(
             group.friction_mode,
             group.friction_damping,
@@ -831,6 +882,95 @@ mod tests {
         assert!((wrenches[12 + 2] - 50.0).abs() < 1e-12);
         assert!((wrenches[12 + 3] - 5.0 * 50.0).abs() < 1e-12);
         assert!((wrenches[12 + 4] + 5.0 * 50.0).abs() < 1e-12);
+    }
+
+    /// Central difference of a function of one variable.
+    fn central(f: impl Fn(f64) -> f64, x: f64, h: f64) -> f64 {
+        (f(x + h) - f(x - h)) / (2.0 * h)
+    }
+
+    /// vertical_force_damping is -dF_z/dv_z of vertical_force, by central differences,
+    /// in contact, in rebound (clamped at 0) and off the floor.
+    #[test]
+    fn vertical_force_damping_is_the_derivative() {
+        let mut rng = StdRng::seed_from_u64(21);
+        let mut kinds = [0usize; 3];
+        for _ in 0..2000 {
+            let z = rng.gen_range(-0.03..0.01);
+            let vz = rng.gen_range(-8.0..8.0);
+            let h = 1e-6;
+            let f = |v: f64| vertical_force(K, B, z, v);
+            // Away from the clamp's kink at k + b (-vz) = 0, where the force is not smooth.
+            if (K - B * vz).abs() < 1e3 * B * h {
+                continue;
+            }
+            let fd = -central(f, vz, h);
+            let d = vertical_force_damping(K, B, z, vz);
+            assert!((d - fd).abs() < 1e-6 * (1.0 + d.abs()), "z {z} vz {vz}: {d} vs {fd}");
+            kinds[if z >= 0.0 { 0 } else if d > 0.0 { 1 } else { 2 }] += 1;
+        }
+        assert!(kinds.iter().all(|&n| n > 50), "{kinds:?}");
+    }
+
+    /// friction_force_damping is -dF/dv of friction_force, by central differences: per
+    /// axis everywhere off the band's edges, and in vector mode inside the band (where
+    /// it saturates the derivative's turning term is left out by design).
+    #[test]
+    fn friction_force_damping_is_the_derivative() {
+        let mut rng = StdRng::seed_from_u64(22);
+        let mut kinds = [0usize; 3];
+        for _ in 0..4000 {
+            let limit = if rng.gen_bool(0.1) { 0.0 } else { rng.gen_range(0.0..60.0) };
+            let v = [rng.gen_range(-0.15..0.15), rng.gen_range(-0.15..0.15)];
+            let h = 1e-7;
+            for mode in [FrictionMode::PerAxis, FrictionMode::Vector] {
+                let w = friction_force_damping(mode, BF, limit, v[0], v[1]);
+                let speed = match mode {
+                    FrictionMode::PerAxis => [v[0].abs(), v[1].abs()],
+                    FrictionMode::Vector => [v[0].hypot(v[1]); 2],
+                };
+                for a in 0..2 {
+                    if (BF * speed[a] - limit).abs() < 1e3 * BF * h {
+                        continue;
+                    }
+                    let in_band = limit > 0.0 && BF * speed[a] <= limit;
+                    assert_eq!(w[a] > 0.0, in_band, "{mode:?} axis {a}");
+                    kinds[if in_band { 0 } else if mode == FrictionMode::PerAxis { 1 } else { 2 }] +=
+                        1;
+                    if mode == FrictionMode::Vector && !in_band {
+                        assert_eq!(w[a], 0.0);
+                        continue;
+                    }
+                    for b in 0..2 {
+                        let f = |x: f64| {
+                            let mut vv = v;
+                            vv[b] = x;
+                            friction_force(mode, BF, limit, vv[0], vv[1])[a]
+                        };
+                        let fd = -central(f, v[b], h);
+                        let want = if a == b { w[a] } else { 0.0 };
+                        assert!(
+                            (want - fd).abs() < 1e-5 * BF,
+                            "{mode:?} dF{a}/dv{b} at {v:?}, limit {limit}: {want} vs {fd}"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(kinds.iter().all(|&n| n > 100), "{kinds:?}");
+    }
+
+    /// element_friction_coefficient is the group's mu under Total and the element's own
+    /// under Element.
+    #[test]
+    fn element_friction_coefficient_follows_mu_load() {
+        let total = group(1, FrictionMode::PerAxis, MuLoad::Total);
+        let element = group(1, FrictionMode::PerAxis, MuLoad::Element);
+        assert_eq!(element_friction_coefficient(&total, 0.7, 20.0), 0.7);
+        assert_eq!(
+            element_friction_coefficient(&element, 0.7, 20.0),
+            friction_coefficient(20.0, F0)
+        );
     }
 
     /// Centre of pressure and free moment reproduce the moment of the element forces.

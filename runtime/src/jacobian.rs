@@ -19,7 +19,10 @@
 //!   the viscous band of friction (per axis, or both axes in vector mode when the
 //!   horizontal speed is in the band), 0 when saturated, and `b d` (the derivative of
 //!   the vertical force `k d + b d dd/dt` wrt the sinking speed) while that force is
-//!   positive. The wobbling masses' viscous dampers (exact, diagonal) are added too.
+//!   positive. These weights are the laws' own derivatives, next to the laws in
+//!   [`crate::contact`] ([`crate::contact::friction_force_damping`],
+//!   [`crate::contact::vertical_force_damping`]). The wobbling masses' viscous dampers
+//!   (exact, diagonal: [`crate::wobbling::add_wobbling_damping`]) are added too.
 //!   Only coordinates that move a contact segment (its ancestors in the tree) enter.
 //!
 //!   All elements of a group sit on one rigid segment, so `Jv = [I, -[p - o]x] S` with
@@ -30,9 +33,11 @@
 //!   [`Dynamics::contact_points`] at each unit speed gives the same columns (the tests
 //!   check it to 1e-12) but 12 calls and the per-element products made the Jacobian
 //!   cost 13.7 us against 2.1-2.3 us this way (rhs 2.5 us on the same machine).
-//! - The activation diagonal is exact: da/dt = (c1 s + c2)(s - a).
+//! - The activation diagonal is exact: da/dt = (c1 s + c2)(s - a)
+//!   ([`crate::muscle::activation_rate_derivative`]).
 //! - The L_CE diagonal is a forward difference of the contraction velocity in L_CE at
-//!   the muscle's own length and activation (two calls of
+//!   the muscle's own length and activation
+//!   ([`crate::muscle::contraction_velocity_derivative`], two calls of
 //!   [`crate::muscle::contraction_velocity`]), clipped at 0 (a positive slope is not
 //!   stiff and would only make the W-matrix less well conditioned).
 //!
@@ -56,15 +61,19 @@
 //! step's start state (or every [`StiffSolver::jacobian_reuse`] steps); a rejected step
 //! retried from the same state only refactors.
 
-use crate::contact::{contact_forces, friction_coefficient};
-use crate::muscle::{contraction_velocity, muscle_length, MuscleConstants, C1, C2};
+use crate::contact::{
+    contact_forces, element_friction_coefficient, friction_force_damping, vertical_force_damping,
+};
+use crate::muscle::{
+    activation_rate_derivative, contraction_velocity_derivative, muscle_length, MuscleConstants,
+};
 use crate::linalg::{cholesky_in_place, cholesky_solve, dot};
 use crate::integrate::rosenbrock::WSolver;
 use crate::wobbling::add_wobbling_damping;
 use crate::config::RunConfig;
 use crate::Dynamics;
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
-use stance_model::{FrictionMode, Model, Motion, MuLoad};
+use stance_model::{Model, Motion};
 
 /// The structured approximate Jacobian of one model and its W-matrix factorisation.
 pub struct StiffSolver<'m, D: Dynamics> {
@@ -126,9 +135,6 @@ pub struct StiffSolver<'m, D: Dynamics> {
 /// reference (see [`crate::simulate::Method::tolerances`]; `tests/stiff_methods.rs`,
 /// `measure_methods`).
 pub const JACOBIAN_REUSE: usize = 5;
-
-/// Relative step of the L_CE forward difference, in optimal CE lengths.
-const LCE_STEP: f64 = 1e-7;
 
 impl<'m, D: Dynamics> StiffSolver<'m, D> {
     pub fn new(model: &'m Model, dynamics: &'m D) -> StiffSolver<'m, D> {
@@ -232,28 +238,11 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
                     }
                     any = true;
                     let fz = self.forces[3 * i + 2];
-                    let mu = match g.mu_load {
-                        MuLoad::Total => summary.mu_total,
-                        MuLoad::Element => friction_coefficient(fz, g.friction_f0),
-                    };
-                    let limit = mu * fz;
-                    let bf = g.friction_damping;
+                    let mu = element_friction_coefficient(g, summary.mu_total, fz);
                     let (vx, vy) = (self.vel[3 * i], self.vel[3 * i + 1]);
-                    let band = |v: f64| limit > 0.0 && bf * v.abs() <= limit;
-                    let (wx, wy) = match g.friction_mode {
-                        FrictionMode::PerAxis => (
-                            if band(vx) { bf } else { 0.0 },
-                            if band(vy) { bf } else { 0.0 },
-                        ),
-                        FrictionMode::Vector => {
-                            if band(vx.hypot(vy)) {
-                                (bf, bf)
-                            } else {
-                                (0.0, 0.0)
-                            }
-                        }
-                    };
-                    let wz = if fz > 0.0 { g.damping * (-z) } else { 0.0 };
+                    let [wx, wy] =
+                        friction_force_damping(g.friction_mode, g.friction_damping, mu * fz, vx, vy);
+                    let wz = vertical_force_damping(g.stiffness, g.damping, z, self.vel[3 * i + 2]);
                     self.weights[i] = [wx, wy, wz];
                 }
             }
@@ -281,12 +270,8 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
         let (da, dl) = self.diag.split_at_mut(nm);
         for (i, m) in self.muscles.iter().enumerate() {
             let s = cfg.controls.stimulation(model.muscles[i].group, t);
-            da[i] = -(C1 * s + C2);
-            let lm = muscle_length(m, q);
-            let step = LCE_STEP * m.lce_opt;
-            let (v0, _) = contraction_velocity(m, lm, act[i], lce[i]);
-            let (v1, _) = contraction_velocity(m, lm, act[i], lce[i] + step);
-            let slope = (v1 - v0) / step;
+            da[i] = activation_rate_derivative(s);
+            let slope = contraction_velocity_derivative(m, muscle_length(m, q), act[i], lce[i]);
             dl[i] = if slope < 0.0 { slope } else { 0.0 };
         }
         self.last_t = t;

@@ -131,6 +131,13 @@ pub fn activation_rate(u: f64, a: f64) -> f64 {
     (C1 * u + C2) * (u - a)
 }
 
+/// The partial derivative of [`activation_rate`] in the activation, d(da/dt)/da (1/s)
+/// = -(C1 u + C2).
+#[inline]
+pub fn activation_rate_derivative(u: f64) -> f64 {
+    -(C1 * u + C2)
+}
+
 /// Shortening-speed factor lambda(a) = 1 - exp(-3.82 a) + a exp(-3.82)
 /// (dimensionless; lambda(1) = 1). Pure formula: callers pass the clamped activation.
 #[inline]
@@ -242,6 +249,20 @@ pub fn contraction_velocity(m: &MuscleConstants, lm: f64, a: f64, lce: f64) -> (
     let fce = at_least(force - pee_force(m, lce), 0.0);
     let g = fce / (a * force_length(m, lce));
     (force_velocity_inverse(m, g, a), force)
+}
+
+/// Relative step of [`contraction_velocity_derivative`]'s forward difference, in
+/// optimal CE lengths.
+pub const LCE_STEP: f64 = 1e-7;
+
+/// The partial derivative of [`contraction_velocity`]'s dL_CE/dt in L_CE (1/s) at the
+/// same arguments: a forward difference with step [`LCE_STEP`] L_CEopt (two calls).
+#[inline]
+pub fn contraction_velocity_derivative(m: &MuscleConstants, lm: f64, a: f64, lce: f64) -> f64 {
+    let step = LCE_STEP * m.lce_opt;
+    let (v0, _) = contraction_velocity(m, lm, a, lce);
+    let (v1, _) = contraction_velocity(m, lm, a, lce + step);
+    (v1 - v0) / step
 }
 
 /// Why a steady state could not be found.
@@ -550,6 +571,57 @@ mod tests {
                 assert!(close(f, m.fmax, 1e-9 * m.fmax), "{}", mu.name);
             }
         }
+    }
+
+    /// activation_rate_derivative is d(da/dt)/da by central differences.
+    #[test]
+    fn activation_rate_derivative_is_the_derivative() {
+        let h = 1e-6;
+        for u in [0.0, 0.01, 0.3, 0.77, 1.0] {
+            for a in [0.0, 0.05, 0.5, 0.9, 1.0] {
+                let fd = (activation_rate(u, a + h) - activation_rate(u, a - h)) / (2.0 * h);
+                let d = activation_rate_derivative(u);
+                assert!((d - fd).abs() < 1e-7 * d.abs(), "u {u} a {a}: {d} vs {fd}");
+            }
+        }
+    }
+
+    /// contraction_velocity_derivative matches a central difference of the contraction
+    /// velocity in L_CE up to a forward difference's truncation error, step / 2 times
+    /// the second derivative (large near a slack SEE, g near 0 and g near g_max), wherever
+    /// the velocity is smooth (central differences of two steps agree), over every
+    /// muscle of the reference model.
+    #[test]
+    fn contraction_velocity_derivative_is_the_derivative() {
+        use rand::rngs::StdRng;
+        use rand::{Rng, SeedableRng};
+        let mut rng = StdRng::seed_from_u64(8);
+        let mut compared = 0;
+        for mu in &model().muscles {
+            let m = MuscleConstants::from_model(mu);
+            for _ in 0..200 {
+                let lce = m.lce_opt * rng.gen_range(0.6..1.4);
+                let lm = lce + m.see_slack * rng.gen_range(0.99..1.06);
+                let a = rng.gen_range(0.0..1.0);
+                let v = |x: f64| contraction_velocity(&m, lm, a, x).0;
+                let h = 1e-6 * m.lce_opt;
+                let central = |h: f64| (v(lce + h) - v(lce - h)) / (2.0 * h);
+                let (c1, c2) = (central(h), central(2.0 * h));
+                if (c1 - c2).abs() > 1e-6 * c1.abs().max(1.0) {
+                    continue; // a kink (branch change, slack SEE or PEE) within the steps
+                }
+                let second = (v(lce + h) - 2.0 * v(lce) + v(lce - h)) / (h * h);
+                let truncation = LCE_STEP * m.lce_opt * second.abs();
+                let d = contraction_velocity_derivative(&m, lm, a, lce);
+                assert!(
+                    (d - c1).abs() < truncation + 1e-5 * c1.abs() + 1e-6,
+                    "{}: lm {lm} a {a} lce {lce}: {d} vs {c1} (truncation {truncation:e})",
+                    mu.name
+                );
+                compared += 1;
+            }
+        }
+        assert!(compared > 1000, "{compared} states compared");
     }
 
     #[test]
