@@ -84,6 +84,9 @@ mod tests {
         assert!(allocations_during(|| drop(std::hint::black_box(vec![1u8; 64]))) >= 1);
         reset();
         assert_eq!(allocations(), 0);
-        assert_eq!(allocations_during(|| assert_eq!(std::hint::black_box(1) + 1, 2)), 0);
+        assert_eq!(
+            allocations_during(|| assert_eq!(std::hint::black_box(1) + 1, 2)),
+            0
+        );
     }
 }

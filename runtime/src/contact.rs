@@ -906,8 +906,17 @@ mod tests {
             }
             let fd = -central(f, vz, h);
             let d = vertical_force_damping(K, B, z, vz);
-            assert!((d - fd).abs() < 1e-6 * (1.0 + d.abs()), "z {z} vz {vz}: {d} vs {fd}");
-            kinds[if z >= 0.0 { 0 } else if d > 0.0 { 1 } else { 2 }] += 1;
+            assert!(
+                (d - fd).abs() < 1e-6 * (1.0 + d.abs()),
+                "z {z} vz {vz}: {d} vs {fd}"
+            );
+            kinds[if z >= 0.0 {
+                0
+            } else if d > 0.0 {
+                1
+            } else {
+                2
+            }] += 1;
         }
         assert!(kinds.iter().all(|&n| n > 50), "{kinds:?}");
     }
@@ -920,7 +929,11 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(22);
         let mut kinds = [0usize; 3];
         for _ in 0..4000 {
-            let limit = if rng.gen_bool(0.1) { 0.0 } else { rng.gen_range(0.0..60.0) };
+            let limit = if rng.gen_bool(0.1) {
+                0.0
+            } else {
+                rng.gen_range(0.0..60.0)
+            };
             let v = [rng.gen_range(-0.15..0.15), rng.gen_range(-0.15..0.15)];
             let h = 1e-7;
             for mode in [FrictionMode::PerAxis, FrictionMode::Vector] {
@@ -935,8 +948,13 @@ mod tests {
                     }
                     let in_band = limit > 0.0 && BF * speed[a] <= limit;
                     assert_eq!(w[a] > 0.0, in_band, "{mode:?} axis {a}");
-                    kinds[if in_band { 0 } else if mode == FrictionMode::PerAxis { 1 } else { 2 }] +=
-                        1;
+                    kinds[if in_band {
+                        0
+                    } else if mode == FrictionMode::PerAxis {
+                        1
+                    } else {
+                        2
+                    }] += 1;
                     if mode == FrictionMode::Vector && !in_band {
                         assert_eq!(w[a], 0.0);
                         continue;

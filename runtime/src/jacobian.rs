@@ -61,16 +61,16 @@
 //! step's start state (or every [`StiffSolver::jacobian_reuse`] steps); a rejected step
 //! retried from the same state only refactors.
 
+use crate::config::RunConfig;
 use crate::contact::{
     contact_forces, element_friction_coefficient, friction_force_damping, vertical_force_damping,
 };
+use crate::integrate::rosenbrock::WSolver;
+use crate::linalg::{cholesky_in_place, cholesky_solve, dot};
 use crate::muscle::{
     activation_rate_derivative, contraction_velocity_derivative, muscle_length, MuscleConstants,
 };
-use crate::linalg::{cholesky_in_place, cholesky_solve, dot};
-use crate::integrate::rosenbrock::WSolver;
 use crate::wobbling::add_wobbling_damping;
-use crate::config::RunConfig;
 use crate::Dynamics;
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 use stance_model::{Model, Motion};
@@ -154,7 +154,8 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
             .contacts
             .iter()
             .map(|g| {
-                let mut chain: Vec<usize> = model.ancestors(model.segments[g.segment].link).collect();
+                let mut chain: Vec<usize> =
+                    model.ancestors(model.segments[g.segment].link).collect();
                 chain.reverse();
                 chain
             })
@@ -240,8 +241,13 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
                     let fz = self.forces[3 * i + 2];
                     let mu = element_friction_coefficient(g, summary.mu_total, fz);
                     let (vx, vy) = (self.vel[3 * i], self.vel[3 * i + 1]);
-                    let [wx, wy] =
-                        friction_force_damping(g.friction_mode, g.friction_damping, mu * fz, vx, vy);
+                    let [wx, wy] = friction_force_damping(
+                        g.friction_mode,
+                        g.friction_damping,
+                        mu * fz,
+                        vx,
+                        vy,
+                    );
                     let wz = vertical_force_damping(g.stiffness, g.damping, z, self.vel[3 * i + 2]);
                     self.weights[i] = [wx, wy, wz];
                 }

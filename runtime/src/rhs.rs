@@ -10,8 +10,7 @@ use crate::config::RunConfig;
 use crate::contact::add_ground_wrenches;
 use crate::linalg::{cholesky_in_place, cholesky_solve};
 use crate::muscle::{
-    activation_rate, add_generalized_forces, contraction_velocity, muscle_length,
-    MuscleConstants,
+    activation_rate, add_generalized_forces, contraction_velocity, muscle_length, MuscleConstants,
 };
 use crate::wobbling::add_wobbling_forces;
 use crate::Dynamics;

@@ -4,10 +4,10 @@
 //! right-hand side are in [`crate::rhs`].
 
 use crate::integrate::dopri5::Integrator;
-use crate::integrate::{IntegrationError, Stats};
-use crate::muscle::{muscle_length, steady_state_lce, MuscleError};
 use crate::integrate::rosenbrock::Rosenbrock;
+use crate::integrate::{IntegrationError, Stats};
 use crate::jacobian::StiffSolver;
+use crate::muscle::{muscle_length, steady_state_lce, MuscleError};
 use crate::Dynamics;
 use stance_model::{AxisKind, Model, Motion};
 use std::fmt;

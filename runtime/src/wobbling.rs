@@ -90,7 +90,10 @@ mod tests {
             for r in 0..nq {
                 let fd = -(tp[r] - tm[r]) / (2.0 * h);
                 let d = damping[r * nq + c];
-                assert!((d - fd).abs() < 1e-6 * (1.0 + d.abs()), "({r}, {c}): {d} vs {fd}");
+                assert!(
+                    (d - fd).abs() < 1e-6 * (1.0 + d.abs()),
+                    "({r}, {c}): {d} vs {fd}"
+                );
             }
         }
         assert_eq!(damping[nq + 1], 50.0);

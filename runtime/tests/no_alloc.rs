@@ -1,8 +1,8 @@
 //! Every `Dynamics` call of the generic implementation runs without touching the heap.
 
 use stance_model::Model;
-use stance_runtime::{Dynamics, GenericDynamics};
 use stance_runtime::alloc_count::{allocations_during, CountingAllocator};
+use stance_runtime::{Dynamics, GenericDynamics};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator::new();

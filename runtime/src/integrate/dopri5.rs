@@ -10,7 +10,9 @@
 //! [`Integrator::integrate`] does not touch the heap: all stage buffers are allocated by
 //! [`Integrator::new`], and failures are plain values ([`IntegrationError`]).
 
-use super::{drive, error_norm, first_non_finite, Control, IntegrationError, Scheme, Stats, Tolerances};
+use super::{
+    drive, error_norm, first_non_finite, Control, IntegrationError, Scheme, Stats, Tolerances,
+};
 
 // Dormand-Prince 5(4) coefficients (Hairer, Nørsett & Wanner, table II.5.2).
 const C2: f64 = 1.0 / 5.0;
@@ -126,7 +128,6 @@ impl Integrator {
     }
 }
 
-
 impl Scheme for Integrator {
     const CONTROL: Control = DOPRI5_CONTROL;
     const START_EXPONENT: f64 = 0.2;
@@ -167,19 +168,17 @@ impl Scheme for Integrator {
         }
         rhs(t + C4 * step, stage, k4);
         for i in 0..stage.len() {
-            stage[i] =
-                y[i] + step * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+            stage[i] = y[i] + step * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
         }
         rhs(t + C5 * step, stage, k5);
         for i in 0..stage.len() {
-            stage[i] = y[i]
-                + step
-                    * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
+            stage[i] =
+                y[i] + step * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
         }
         rhs(t_new, stage, k6);
         for i in 0..y_new.len() {
-            y_new[i] = y[i]
-                + step * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
+            y_new[i] =
+                y[i] + step * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
         }
         rhs(t_new, y_new, k7);
         stats.rhs_calls += 6;
@@ -189,12 +188,7 @@ impl Scheme for Integrator {
             f64::INFINITY
         } else {
             let e = (0..y.len()).map(|i| {
-                step * (E1 * k1[i]
-                    + E3 * k3[i]
-                    + E4 * k4[i]
-                    + E5 * k5[i]
-                    + E6 * k6[i]
-                    + E7 * k7[i])
+                step * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
             });
             error_norm(e, y, y_new, tol)
         };

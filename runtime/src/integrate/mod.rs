@@ -387,7 +387,17 @@ where
         tol.h_init
     } else {
         stats.rhs_calls += 1;
-        initial_step(&mut rhs, t0, y, f0, probe, f1, tol, t1 - t0, S::START_EXPONENT)
+        initial_step(
+            &mut rhs,
+            t0,
+            y,
+            f0,
+            probe,
+            f1,
+            tol,
+            t1 - t0,
+            S::START_EXPONENT,
+        )
     }
     .clamp(tol.h_min, tol.h_max);
 

@@ -35,7 +35,9 @@
 //! first stage of the next step), so four per accepted step and three per rejected one.
 //! [`Rosenbrock::integrate`] does not touch the heap.
 
-use super::{drive, error_norm, first_non_finite, Control, IntegrationError, Scheme, Stats, Tolerances};
+use super::{
+    drive, error_norm, first_non_finite, Control, IntegrationError, Scheme, Stats, Tolerances,
+};
 
 /// Linear solves with the W-matrix `1/(h gamma) I - J` for the caller's approximation
 /// `J` of the Jacobian of the right-hand side.
