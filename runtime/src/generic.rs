@@ -11,8 +11,9 @@
 //! mass matrix singular; forward dynamics then returns non-finite accelerations.
 
 use crate::dynamics::Dynamics;
-use nalgebra::{Matrix3, Matrix6, Rotation3, Unit, Vector3, Vector6};
-use stance_model::{Link, Model, Motion, Sizes};
+use crate::kinematics::{dof_value, link_placement, world_pose};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use stance_model::{Model, Motion, Sizes};
 
 type SVec = Vector6<f64>;
 type SMat = Matrix6<f64>;
@@ -80,7 +81,7 @@ impl GenericDynamics {
             let (parent_rot, origin) = link_placement(link, q);
             ws.x_up[i] = motion_transform(&parent_rot.transpose(), &origin);
             let (rot, pos) = match link.parent {
-                Some(p) => (ws.rot[p] * parent_rot, ws.pos[p] + ws.rot[p] * origin),
+                Some(p) => world_pose(&ws.rot[p], &ws.pos[p], &parent_rot, &origin),
                 None => (parent_rot, origin),
             };
             ws.rot[i] = rot;
@@ -400,24 +401,6 @@ impl Dynamics for GenericDynamics {
     }
 }
 
-/// `q[dof]` (or any per-coordinate value) for a link; zero for a fixed link.
-fn dof_value(link: &Link, values: &[f64]) -> f64 {
-    link.dof.map_or(0.0, |d| values[d])
-}
-
-/// Parent-from-link rotation and the link origin in parent coordinates.
-fn link_placement(link: &Link, q: &[f64]) -> (Matrix3<f64>, Vector3<f64>) {
-    let qi = dof_value(link, q);
-    match link.motion {
-        Motion::Revolute(axis) => {
-            let turn = Rotation3::from_axis_angle(&Unit::new_normalize(axis), qi);
-            (link.rotation * turn.matrix(), link.translation)
-        }
-        Motion::Prismatic(axis) => (link.rotation, link.translation + link.rotation * axis * qi),
-        Motion::Fixed => (link.rotation, link.translation),
-    }
-}
-
 fn motion_subspace(motion: Motion) -> SVec {
     match motion {
         Motion::Revolute(a) => SVec::new(a.x, a.y, a.z, 0.0, 0.0, 0.0),
@@ -481,6 +464,7 @@ fn force_to_trait(f: &SVec, out: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Rotation3;
 
     fn random_ish(k: usize) -> f64 {
         ((k as f64 + 1.0) * 1.618_033_988_7).fract() * 2.0 - 1.0

@@ -66,13 +66,14 @@ use crate::contact::{
     contact_forces, element_friction_coefficient, friction_force_damping, vertical_force_damping,
 };
 use crate::integrate::rosenbrock::WSolver;
+use crate::kinematics::{link_placement, world_pose};
 use crate::linalg::{cholesky_in_place, cholesky_solve, dot};
 use crate::muscle::{
     activation_rate_derivative, contraction_velocity_derivative, muscle_length, MuscleConstants,
 };
 use crate::wobbling::add_wobbling_damping;
 use crate::Dynamics;
-use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use stance_model::{Model, Motion};
 
 /// The structured approximate Jacobian of one model and its W-matrix factorisation.
@@ -351,24 +352,11 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
         let links = &self.model.links;
         let chain = &self.chains[g];
         for (n, &l) in chain.iter().enumerate() {
-            let link = &links[l];
-            let qi = link.dof.map_or(0.0, |d| q[d]);
-            let (rel, origin) = match link.motion {
-                Motion::Revolute(axis) => (
-                    link.rotation
-                        * Rotation3::from_axis_angle(&Unit::new_normalize(axis), qi).matrix(),
-                    link.translation,
-                ),
-                Motion::Prismatic(axis) => {
-                    (link.rotation, link.translation + link.rotation * axis * qi)
-                }
-                Motion::Fixed => (link.rotation, link.translation),
-            };
+            let (rel, origin) = link_placement(&links[l], q);
             let (rot, pos) = if n == 0 {
                 (rel, origin)
             } else {
-                let (pr, pp) = (self.link_rot[n - 1], self.link_pos[n - 1]);
-                (pr * rel, pp + pr * origin)
+                world_pose(&self.link_rot[n - 1], &self.link_pos[n - 1], &rel, &origin)
             };
             self.link_rot[n] = rot;
             self.link_pos[n] = pos;

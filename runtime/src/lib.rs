@@ -8,6 +8,7 @@ pub mod dynamics;
 pub mod generic;
 pub mod integrate;
 pub mod jacobian;
+mod kinematics;
 mod linalg;
 pub mod muscle;
 pub mod rhs;
