@@ -133,7 +133,7 @@ pub struct StiffSolver<'m, D: Dynamics> {
 /// Default of [`StiffSolver::jacobian_reuse`]: on the bundled sidestep one Jacobian per 5
 /// steps leaves steps and peak-load accuracy as they are and runs 12 % faster (16.9
 /// against 19.3 ms); over 40 perturbed heel strikes it is 1 against 0 beyond 0.1 % of the
-/// reference (see [`crate::simulate::Method::tolerances`]; `tests/stiff_methods.rs`,
+/// reference (see [`crate::config::Method::tolerances`]; `tests/stiff_methods.rs`,
 /// `measure_methods`).
 pub const JACOBIAN_REUSE: usize = 5;
 
@@ -519,13 +519,7 @@ mod tests {
     use rand::rngs::StdRng;
     use rand::{Rng, SeedableRng};
 
-    fn model() -> Model {
-        Model::load(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../model/mclean2003.yaml"
-        ))
-        .expect("reference model loads")
-    }
+    use crate::reference_model as model;
 
     /// A state with the foot partly below the floor: random posture and speeds
     /// (`speed` scales u), lowered so that the lowest contact point is `depth` deep,

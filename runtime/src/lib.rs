@@ -1,5 +1,15 @@
-//! Runtime: the trait through which everything sees a model's dynamics, and the generic
-//! (run-time, Featherstone) implementation of it.
+//! Runtime: the trait through which everything sees a model's dynamics, the generic
+//! (run-time, Featherstone) implementation of it, and the musculoskeletal simulation.
+//!
+//! - [`dynamics`]: the [`Dynamics`] trait; [`generic`]: [`GenericDynamics`].
+//! - The laws: [`contact`] (foot-ground contact), [`muscle`] (Hill-type muscles),
+//!   [`wobbling`] (wobbling masses), each with the derivatives the Jacobian needs.
+//! - [`config`]: what a run is asked to do ([`config::RunConfig`]); [`rhs`]: the state
+//!   layout and right-hand side; [`simulate`]: runs, initial state, outputs.
+//! - [`integrate`]: the shared step loop and its two methods, [`integrate::dopri5`] and
+//!   [`integrate::rosenbrock`]; [`jacobian`]: the structured W-matrix solver of the
+//!   Rosenbrock-W method.
+//! - [`alloc_count`]: the counting allocator of the allocation-free tests.
 
 pub mod alloc_count;
 pub mod config;
@@ -14,6 +24,16 @@ pub mod muscle;
 pub mod rhs;
 pub mod simulate;
 pub mod wobbling;
+
+/// The bundled reference model (`model/mclean2003.yaml`), for unit tests.
+#[cfg(test)]
+pub(crate) fn reference_model() -> stance_model::Model {
+    stance_model::Model::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../model/mclean2003.yaml"
+    ))
+    .expect("reference model loads")
+}
 
 pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
 pub use generic::GenericDynamics;

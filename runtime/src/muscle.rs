@@ -401,13 +401,7 @@ mod tests {
     use super::*;
     use stance_model::Model;
 
-    fn model() -> Model {
-        Model::load(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../model/mclean2003.yaml"
-        ))
-        .expect("reference model loads")
-    }
+    use crate::reference_model as model;
 
     /// A muscle with L_CEopt = 0.1 m (V_max = 1 m/s) for the g tests.
     fn unit() -> MuscleConstants {

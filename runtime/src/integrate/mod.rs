@@ -1,9 +1,9 @@
 //! Adaptive integration with embedded error control, and what its two methods share.
 //!
-//! The methods: [`dopri5`], explicit Dormand-Prince 5(4) ([`Integrator`]), and
-//! [`rosenbrock`], the linearly implicit Rosenbrock-W method ROS34PW2 ([`Rosenbrock`]).
+//! The methods: [`dopri5`], explicit Dormand-Prince 5(4) ([`dopri5::Integrator`]), and
+//! [`rosenbrock`], the linearly implicit Rosenbrock-W method ROS34PW2 ([`rosenbrock::Rosenbrock`]).
 //! Shared here: [`Tolerances`], [`Stats`], [`IntegrationError`], the PI step-size
-//! controller with output landing ([`StepControl`]) and the one step loop, [`drive`],
+//! controller with output landing (`StepControl`) and the one step loop, `drive`,
 //! that runs either method's step attempts.
 //!
 //! Error control: per component the scale is `abs + rel * max(|y_i|, |y_new_i|)`, and a
@@ -20,15 +20,13 @@
 pub mod dopri5;
 pub mod rosenbrock;
 
-#[cfg(doc)]
-use rosenbrock::Rosenbrock;
 use std::fmt;
 
 // old path, kept until the stance crate imports the new one
 pub use dopri5::Integrator;
 
-/// Error control and step limits of an integration ([`Integrator::integrate`],
-/// [`Rosenbrock::integrate`]).
+/// Error control and step limits of an integration ([`dopri5::Integrator::integrate`],
+/// [`rosenbrock::Rosenbrock::integrate`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tolerances {
     /// Relative tolerance per component.
@@ -349,7 +347,7 @@ pub(crate) trait Scheme {
 
 /// The step loop of both methods: integrates `y' = rhs(t, y)` from `t0` to exactly `t1`
 /// with `scheme`'s attempts, landing on the output times, as documented at
-/// [`Integrator::integrate`].
+/// [`dopri5::Integrator::integrate`].
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn drive<S, F, O>(
     scheme: &mut S,
