@@ -53,24 +53,15 @@ mod tests {
     #[test]
     fn damping_is_the_derivative_of_the_forces() {
         let nq = 7;
-        let masses = [
-            Wobbling {
-                segment: 0,
-                host: 0,
-                stiffness: [0.0; 3],
-                damping: [0.0; 3],
-                fitted: false,
-                coordinates: [1, 3, 5],
-            },
-            Wobbling {
-                segment: 1,
-                host: 0,
-                stiffness: [0.0; 3],
-                damping: [0.0; 3],
-                fitted: false,
-                coordinates: [2, 4, 6],
-            },
-        ];
+        let mass = |coordinates| Wobbling {
+            segment: 0,
+            host: 0,
+            stiffness: [0.0; 3],
+            damping: [0.0; 3],
+            fitted: false,
+            coordinates,
+        };
+        let masses = [mass([1, 3, 5]), mass([2, 4, 6])];
         let params = [
             ([1.0e4, 2.0e4, 3.0e4], [50.0, 60.0, 70.0]),
             ([4.0e4, 5.0e4, 6.0e4], [80.0, 90.0, 100.0]),
