@@ -1,15 +1,51 @@
-//! Runtime: the trait through which everything sees a model's dynamics, and the generic
-//! (run-time, Featherstone) implementation of it.
+//! Runtime: the trait through which everything sees a model's dynamics, the generic
+//! (run-time, Featherstone) implementation of it, and the musculoskeletal simulation.
+//!
+//! - [`dynamics`]: the [`Dynamics`] trait; [`generic`]: [`GenericDynamics`].
+//! - The laws: [`contact`] (foot-ground contact), [`muscle`] (Hill-type muscles),
+//!   [`wobbling`] (wobbling masses), each with the derivatives the Jacobian needs.
+//! - [`config`]: what a run is asked to do ([`config::RunConfig`]); [`rhs`]: the state
+//!   layout and right-hand side; [`simulate`]: runs, initial state, outputs.
+//! - [`integrate`]: the shared step loop and its two methods, [`integrate::dopri5`] and
+//!   [`integrate::rosenbrock`]; [`jacobian`]: the structured W-matrix solver of the
+//!   Rosenbrock-W method.
+//! - [`alloc_count`]: the counting allocator of the allocation-free tests.
 
+pub mod alloc_count;
+pub mod config;
 pub mod contact;
 pub mod dynamics;
 pub mod generic;
 pub mod integrate;
+pub mod jacobian;
+mod kinematics;
+mod linalg;
 pub mod muscle;
-pub mod rosenbrock;
+pub mod rhs;
 pub mod simulate;
-pub mod stiff;
+pub mod wobbling;
 
 pub use dynamics::{AxisKind, CoordinateInfo, Dynamics, Loads};
 pub use generic::GenericDynamics;
-pub use integrate::{IntegrationError, Integrator, Stats, Tolerances};
+pub use integrate::dopri5::Integrator;
+pub use integrate::{IntegrationError, Stats, Tolerances};
+
+// ---- Compatibility shims: old module paths, to delete once the stance crate imports the
+// new ones. (Item-level shims live in their old modules, marked the same way:
+// simulate.rs re-exports config::{Controls, Method, RunConfig, NODE_TIMES} and rhs::Rhs,
+// integrate/mod.rs re-exports dopri5::Integrator.)
+// old path, kept until the stance crate imports the new one
+pub use integrate::rosenbrock;
+// old path, kept until the stance crate imports the new one
+pub use jacobian as stiff;
+// ---- end of compatibility shims
+
+/// The bundled reference model (`model/mclean2003.yaml`), for unit tests.
+#[cfg(test)]
+pub(crate) fn reference_model() -> stance_model::Model {
+    stance_model::Model::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../model/mclean2003.yaml"
+    ))
+    .expect("reference model loads")
+}

@@ -1,152 +1,23 @@
-//! Musculoskeletal forward simulation: state layout, right-hand side, initial state and runs.
-//!
-//! State vector `y` (length 2 nq + 2 nmuscle):
-//! `[q (nq) | u (nq) | a (nmuscle) | L_CE (nmuscle)]`, SI units (rad, m, rad/s, m/s,
-//! activation 0..1, m). The right-hand side fills a preallocated workspace: no allocation
-//! per call. A run integrates from a heel-strike state and stores every output sample.
+//! Musculoskeletal forward simulation runs: the heel-strike initial state, the
+//! [`Simulator`] that integrates a run and stores every output sample in a
+//! [`Trajectory`], the knee load and the ways a run fails. The state layout and the
+//! right-hand side are in [`crate::rhs`].
 
-use crate::contact::add_ground_wrenches;
-use crate::integrate::{IntegrationError, Integrator, Stats, Tolerances};
-use crate::muscle::{
-    activation_rate, add_generalized_forces, contraction_velocity, muscle_length, steady_state_lce,
-    MuscleConstants, MuscleError,
-};
-use crate::rosenbrock::Rosenbrock;
-use crate::stiff::{cholesky_in_place, cholesky_solve, StiffSolver};
+use crate::integrate::dopri5::Integrator;
+use crate::integrate::rosenbrock::Rosenbrock;
+use crate::integrate::{IntegrationError, Stats};
+use crate::jacobian::StiffSolver;
+use crate::muscle::{muscle_length, steady_state_lce, MuscleError};
 use crate::Dynamics;
 use stance_model::{AxisKind, Model, Motion};
 use std::fmt;
 
-/// Times (s) of the stimulation nodes of every control group.
-pub const NODE_TIMES: [f64; 5] = [0.0, 0.05, 0.10, 0.15, 0.20];
-
-/// Stimulation of each control group, piecewise linear through its values at
-/// [`NODE_TIMES`] and held constant outside them.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Controls {
-    /// Per group (the model's `groups` order), the stimulation 0..1 at each node.
-    pub values: Vec<[f64; 5]>,
-}
-
-impl Controls {
-    pub fn constant(groups: usize, value: f64) -> Controls {
-        Controls {
-            values: vec![[value; 5]; groups],
-        }
-    }
-
-    pub fn stimulation(&self, group: usize, t: f64) -> f64 {
-        let v = &self.values[group];
-        let dt = NODE_TIMES[1] - NODE_TIMES[0];
-        let s = (t - NODE_TIMES[0]) / dt;
-        if s <= 0.0 {
-            return v[0];
-        }
-        let k = s.floor() as usize;
-        if k >= v.len() - 1 {
-            return v[v.len() - 1];
-        }
-        let f = s - k as f64;
-        v[k] + f * (v[k + 1] - v[k])
-    }
-}
-
-/// The integration method of a run.
-///
-/// The foot's friction damping (35 elements x 700 N s/m on a light segment) makes the
-/// model stiff: Dormand-Prince is stability-limited (about 2,100 steps and 13,000
-/// right-hand sides per 200 ms whatever the tolerance), RosenbrockW treats that
-/// stiffness implicitly and is limited by accuracy only. On the bundled sidestep
-/// (`tests/stiff_methods.rs`), each at its [`Method::tolerances`]: 5,156 against 14,120
-/// right-hand sides, 0.57 of the time; at rel 5e-4, the loosest tolerance that meets
-/// the same accuracy criterion on that run alone, 2,209 right-hand sides and 0.25 of
-/// the time.
-///
-/// Dormand-Prince is still the default: code that re-integrates a run with
-/// [`crate::integrate::Integrator`] and expects the simulator's exact trajectory relies
-/// on it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Method {
-    /// Explicit Dormand-Prince 5(4) ([`crate::integrate`]).
-    DormandPrince,
-    /// Linearly implicit Rosenbrock-W ROS34PW2 ([`crate::rosenbrock`]) with the
-    /// structured approximate Jacobian of [`crate::stiff`]. The default: about 2x faster
-    /// than Dormand-Prince at matched accuracy on the bundled sidestep (16.9 vs 35.1 ms
-    /// with the runtime-parameter code in `tests/stiff_methods.rs`; 11-14 ms folded).
-    #[default]
-    RosenbrockW,
-}
-
-impl Method {
-    /// The tolerances [`RunConfig::new`] gives a run with this method (pair them: a
-    /// tolerance chosen for one method says little about the other).
-    ///
-    /// Criterion: the peak vertical GRF and the peak |anterior drawer force|,
-    /// |varus/valgus moment| and |internal/external rotation moment| at the knee within
-    /// 0.1 % of a Dormand-Prince rel 1e-9 reference, for the bundled sidestep and for 40
-    /// random perturbations of its heel strike (angles +-5 deg, angular speeds
-    /// +-50 deg/s, pelvis speeds +-0.3 m/s). Dormand-Prince keeps its rel 1e-6, abs 1e-8
-    /// (0 of 40 beyond 0.1 %; 3 at 1e-5, 14 at 1e-4). RosenbrockW: rel 3e-5, abs 3e-7
-    /// (one Jacobian per step: 0 of 40, worst 5.8e-4; 2 of 40 at 5e-5 and at 1e-4. With
-    /// the default one per [`crate::stiff::JACOBIAN_REUSE`] = 5 steps, 12 % faster: 1 of
-    /// 40, heel strike 13's internal-rotation peak at 1.35e-3, a peak that converges
-    /// erratically under either setting: 5.8e-4 / 1.35e-3 at rel 3e-5, 7.7e-4 / 1.8e-3
-    /// at 1e-5, 8.5e-5 / 2.3e-4 at 3e-6 for reuse 1 / 5). The bundled run alone would
-    /// allow rel 5e-4 (6.9e-4 there), but that misses 0.1 % for 23 of the 40 perturbed
-    /// heel strikes (up to 1.3 %): in late stance the lightly loaded foot sticks and
-    /// slips, and a velocity error that the tolerance allows becomes a large
-    /// friction-force error (b_f = 700 N s/m per element).
-    pub fn tolerances(self) -> Tolerances {
-        let (rel, abs) = match self {
-            Method::DormandPrince => (1e-6, 1e-8),
-            Method::RosenbrockW => (3e-5, 3e-7),
-        };
-        Tolerances {
-            max_steps: 200_000,
-            ..Tolerances::new(rel, abs)
-        }
-    }
-}
-
-/// Everything a run needs besides the model and its heel-strike state.
-#[derive(Debug, Clone)]
-pub struct RunConfig {
-    pub controls: Controls,
-    /// Per wobbling mass (the model's `wobbling` order): stiffness (N/m) and damping
-    /// (N s/m) per host axis. Fitted values of a run replace the model file's.
-    pub wobbling: Vec<([f64; 3], [f64; 3])>,
-    /// Simulated time, s.
-    pub duration: f64,
-    /// Output interval, s.
-    pub output_dt: f64,
-    pub tolerances: Tolerances,
-    pub method: Method,
-    /// Coordinates held at their heel-strike value with zero speed (ascending indices),
-    /// like OpenSim's locked coordinates: a joint that the data's own model did not
-    /// move. The constraint's generalized force is whatever keeps the coordinate still;
-    /// it shows in the joint reaction loads.
-    pub locked: Vec<usize>,
-}
-
-impl RunConfig {
-    /// 200 ms, outputs every 1 ms, the model's wobbling values, all groups at `stimulation`,
-    /// the default [`Method`] with its [`Method::tolerances`].
-    pub fn new(model: &Model, stimulation: f64) -> RunConfig {
-        RunConfig {
-            controls: Controls::constant(model.groups.len(), stimulation),
-            wobbling: model
-                .wobbling
-                .iter()
-                .map(|w| (w.stiffness, w.damping))
-                .collect(),
-            duration: 0.2,
-            output_dt: 0.001,
-            tolerances: Method::default().tolerances(),
-            method: Method::default(),
-            locked: Vec::new(),
-        }
-    }
-}
+// old path, kept until the stance crate imports the new one (this module's own code
+// uses Method and RunConfig through it: keep `use crate::config::{Method, RunConfig};`)
+pub use crate::config::{Controls, Method, RunConfig, NODE_TIMES};
+// old path, kept until the stance crate imports the new one (this module's own code
+// uses Rhs through it: keep `use crate::rhs::Rhs;`)
+pub use crate::rhs::Rhs;
 
 /// Why a run failed.
 #[derive(Debug, Clone, PartialEq)]
@@ -187,173 +58,6 @@ impl fmt::Display for SimulationError {
 
 impl std::error::Error for SimulationError {}
 
-/// Preallocated buffers and constants for the right-hand side of one model.
-pub struct Rhs<'m, D: Dynamics> {
-    pub model: &'m Model,
-    pub dynamics: &'m D,
-    pub muscles: Vec<MuscleConstants>,
-    workspace: D::Workspace,
-    /// Contact point world positions, velocities and forces (3 per point).
-    pub pos: Vec<f64>,
-    pub vel: Vec<f64>,
-    pub forces: Vec<f64>,
-    /// Segment poses (12 per segment) and external wrenches (6 per segment).
-    pub poses: Vec<f64>,
-    pub wrenches: Vec<f64>,
-    /// Generalized forces and accelerations.
-    pub tau: Vec<f64>,
-    pub qdd: Vec<f64>,
-    /// Muscle forces, N.
-    pub muscle_force: Vec<f64>,
-    /// Stimulation of each control group at the current time (once per group, not per muscle).
-    stimulation: Vec<f64>,
-    /// Total ground reaction force, world frame, N.
-    pub grf: [f64; 3],
-    /// Scratch of [`RunConfig::locked`]: mass matrix (nq x nq), its free-coordinate
-    /// block's Cholesky factor, pivots, right-hand side and the free coordinates.
-    lock_mass: Vec<f64>,
-    lock_factor: Vec<f64>,
-    lock_pivot: Vec<f64>,
-    lock_rhs: Vec<f64>,
-    lock_free: Vec<usize>,
-}
-
-impl<'m, D: Dynamics> Rhs<'m, D> {
-    pub fn new(model: &'m Model, dynamics: &'m D) -> Rhs<'m, D> {
-        let s = model.sizes();
-        Rhs {
-            model,
-            dynamics,
-            muscles: MuscleConstants::all(model),
-            workspace: dynamics.workspace(),
-            pos: vec![0.0; 3 * s.ncontact],
-            vel: vec![0.0; 3 * s.ncontact],
-            forces: vec![0.0; 3 * s.ncontact],
-            poses: vec![0.0; 12 * s.nsegment],
-            wrenches: vec![0.0; 6 * s.nsegment],
-            tau: vec![0.0; s.nq],
-            qdd: vec![0.0; s.nq],
-            muscle_force: vec![0.0; s.nmuscle],
-            stimulation: vec![0.0; model.groups.len()],
-            grf: [0.0; 3],
-            lock_mass: vec![0.0; s.nq * s.nq],
-            lock_factor: vec![0.0; s.nq * s.nq],
-            lock_pivot: vec![0.0; s.nq],
-            lock_rhs: vec![0.0; s.nq],
-            lock_free: Vec::with_capacity(s.nq),
-        }
-    }
-
-    pub fn state_len(&self) -> usize {
-        2 * self.model.nq() + 2 * self.muscles.len()
-    }
-
-    /// dy/dt at (t, y); also leaves contact forces, wrenches, tau, qdd and muscle forces
-    /// of that state in the workspace.
-    pub fn eval(&mut self, cfg: &RunConfig, t: f64, y: &[f64], dy: &mut [f64]) {
-        let nq = self.model.nq();
-        let nm = self.muscles.len();
-        let (q, rest) = y.split_at(nq);
-        let (u, rest) = rest.split_at(nq);
-        let (act, lce) = rest.split_at(nm);
-        self.dynamics.contact_kinematics(
-            &mut self.workspace,
-            q,
-            u,
-            &mut self.pos,
-            &mut self.vel,
-            &mut self.poses,
-        );
-        self.wrenches.fill(0.0);
-        self.grf = add_ground_wrenches(
-            &self.model.contacts,
-            &self.poses,
-            &self.pos,
-            &self.vel,
-            &mut self.forces,
-            &mut self.wrenches,
-        );
-        self.tau.fill(0.0);
-        for (w, (k, b)) in self.model.wobbling.iter().zip(&cfg.wobbling) {
-            for axis in 0..3 {
-                let c = w.coordinates[axis];
-                self.tau[c] -= k[axis] * q[c] + b[axis] * u[c];
-            }
-        }
-        for (g, stim) in self.stimulation.iter_mut().enumerate() {
-            *stim = cfg.controls.stimulation(g, t);
-        }
-        let (da, dl) = dy[2 * nq..].split_at_mut(nm);
-        for (i, m) in self.muscles.iter().enumerate() {
-            let stim = self.stimulation[self.model.muscles[i].group];
-            let (v, force) = contraction_velocity(m, muscle_length(m, q), act[i], lce[i]);
-            add_generalized_forces(m, force, &mut self.tau);
-            self.muscle_force[i] = force;
-            da[i] = activation_rate(stim, act[i]);
-            dl[i] = v;
-        }
-        self.dynamics.forward_dynamics(
-            &mut self.workspace,
-            q,
-            u,
-            &self.tau,
-            &self.wrenches,
-            &mut self.qdd,
-        );
-        if !cfg.locked.is_empty() {
-            self.hold_locked(&cfg.locked, q);
-        }
-        dy[..nq].copy_from_slice(u);
-        dy[nq..2 * nq].copy_from_slice(&self.qdd);
-    }
-
-    /// Replaces the unconstrained accelerations in `qdd` by those with the `locked`
-    /// coordinates held still. With `M qdd = g` the free motion, the constrained one
-    /// solves `M_FF qdd_F = g_F` on the free coordinates F with `qdd_L = 0`; `g = M qdd`
-    /// needs no second dynamics call.
-    fn hold_locked(&mut self, locked: &[usize], q: &[f64]) {
-        let nq = self.model.nq();
-        self.dynamics
-            .mass_matrix(&mut self.workspace, q, &mut self.lock_mass);
-        self.lock_free.clear();
-        self.lock_free
-            .extend((0..nq).filter(|i| !locked.contains(i)));
-        let nf = self.lock_free.len();
-        let m = &self.lock_mass;
-        for (a, &i) in self.lock_free.iter().enumerate() {
-            let row = &m[i * nq..(i + 1) * nq];
-            self.lock_rhs[a] = row.iter().zip(&self.qdd).map(|(x, y)| x * y).sum();
-            for (b, &j) in self.lock_free[..=a].iter().enumerate() {
-                self.lock_factor[a * nf + b] = row[j];
-            }
-        }
-        cholesky_in_place(&mut self.lock_factor[..nf * nf], nf, &mut self.lock_pivot);
-        cholesky_solve(
-            &self.lock_factor[..nf * nf],
-            &self.lock_pivot[..nf],
-            &mut self.lock_rhs[..nf],
-        );
-        self.qdd.fill(0.0);
-        for (a, &i) in self.lock_free.iter().enumerate() {
-            self.qdd[i] = self.lock_rhs[a];
-        }
-    }
-
-    /// Joint reaction loads (6 per segment, see [`Dynamics::reaction_loads`]) of the
-    /// state last given to [`Rhs::eval`].
-    pub fn reaction_loads(&mut self, y: &[f64], loads: &mut [f64]) {
-        let nq = self.model.nq();
-        self.dynamics.reaction_loads(
-            &mut self.workspace,
-            &y[..nq],
-            &y[nq..2 * nq],
-            &self.qdd,
-            &self.wrenches,
-            loads,
-        );
-    }
-}
-
 /// Zeroes the speeds `u` of the locked coordinates, which must exist.
 fn hold_still(cfg: &RunConfig, nq: usize, u: &mut [f64]) -> Result<(), SimulationError> {
     for &c in &cfg.locked {
@@ -370,16 +74,11 @@ fn hold_still(cfg: &RunConfig, nq: usize, u: &mut [f64]) -> Result<(), Simulatio
 /// The root prismatic coordinate along world z, which places the model vertically.
 pub fn vertical_coordinate(model: &Model) -> Option<usize> {
     model.coordinates.iter().position(|c| {
-        let mut link = Some(c.link);
-        while let Some(l) = link {
-            if !matches!(model.links[l].motion, Motion::Prismatic(_) | Motion::Fixed)
-                || model.links[l].rotation != nalgebra::Matrix3::identity()
-            {
-                return false;
-            }
-            link = model.links[l].parent;
-        }
-        c.kind == AxisKind::Prismatic && (c.axis - nalgebra::Vector3::z()).norm() < 1e-12
+        model.ancestors(c.link).all(|l| {
+            matches!(model.links[l].motion, Motion::Prismatic(_) | Motion::Fixed)
+                && model.links[l].rotation == nalgebra::Matrix3::identity()
+        }) && c.kind == AxisKind::Prismatic
+            && (c.axis - nalgebra::Vector3::z()).norm() < 1e-12
     })
 }
 

@@ -1,6 +1,7 @@
-//! The structured W-matrix of the musculoskeletal system, for [`crate::rosenbrock`].
+//! The structured approximate Jacobian of the musculoskeletal system and its W-matrix
+//! solver [`StiffSolver`], for [`crate::integrate::rosenbrock`].
 //!
-//! State `y = [q | u | a | L_CE]` (see [`crate::simulate`]). The approximate Jacobian
+//! State `y = [q | u | a | L_CE]` (see [`crate::rhs`]). The approximate Jacobian
 //! keeps only the terms that make the system stiff, and those that come for free:
 //!
 //! ```text
@@ -18,7 +19,10 @@
 //!   the viscous band of friction (per axis, or both axes in vector mode when the
 //!   horizontal speed is in the band), 0 when saturated, and `b d` (the derivative of
 //!   the vertical force `k d + b d dd/dt` wrt the sinking speed) while that force is
-//!   positive. The wobbling masses' viscous dampers (exact, diagonal) are added too.
+//!   positive. These weights are the laws' own derivatives, next to the laws in
+//!   [`crate::contact`] ([`crate::contact::friction_force_damping`],
+//!   [`crate::contact::vertical_force_damping`]). The wobbling masses' viscous dampers
+//!   (exact, diagonal: [`crate::wobbling::add_wobbling_damping`]) are added too.
 //!   Only coordinates that move a contact segment (its ancestors in the tree) enter.
 //!
 //!   All elements of a group sit on one rigid segment, so `Jv = [I, -[p - o]x] S` with
@@ -29,9 +33,11 @@
 //!   [`Dynamics::contact_points`] at each unit speed gives the same columns (the tests
 //!   check it to 1e-12) but 12 calls and the per-element products made the Jacobian
 //!   cost 13.7 us against 2.1-2.3 us this way (rhs 2.5 us on the same machine).
-//! - The activation diagonal is exact: da/dt = (c1 s + c2)(s - a).
+//! - The activation diagonal is exact: da/dt = (c1 s + c2)(s - a)
+//!   ([`crate::muscle::activation_rate_derivative`]).
 //! - The L_CE diagonal is a forward difference of the contraction velocity in L_CE at
-//!   the muscle's own length and activation (two calls of
+//!   the muscle's own length and activation
+//!   ([`crate::muscle::contraction_velocity_derivative`], two calls of
 //!   [`crate::muscle::contraction_velocity`]), clipped at 0 (a positive slope is not
 //!   stiff and would only make the W-matrix less well conditioned).
 //!
@@ -55,13 +61,20 @@
 //! step's start state (or every [`StiffSolver::jacobian_reuse`] steps); a rejected step
 //! retried from the same state only refactors.
 
-use crate::contact::{contact_forces, friction_coefficient};
-use crate::muscle::{contraction_velocity, muscle_length, MuscleConstants, C1, C2};
-use crate::rosenbrock::WSolver;
-use crate::simulate::RunConfig;
+use crate::config::RunConfig;
+use crate::contact::{
+    contact_forces, element_friction_coefficient, friction_force_damping, vertical_force_damping,
+};
+use crate::integrate::rosenbrock::WSolver;
+use crate::kinematics::{link_placement, world_pose};
+use crate::linalg::{cholesky_in_place, cholesky_solve, dot};
+use crate::muscle::{
+    activation_rate_derivative, contraction_velocity_derivative, muscle_length, MuscleConstants,
+};
+use crate::wobbling::add_wobbling_damping;
 use crate::Dynamics;
-use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
-use stance_model::{FrictionMode, Model, Motion, MuLoad};
+use nalgebra::{Matrix3, Vector3};
+use stance_model::{Model, Motion};
 
 /// The structured approximate Jacobian of one model and its W-matrix factorisation.
 pub struct StiffSolver<'m, D: Dynamics> {
@@ -120,12 +133,9 @@ pub struct StiffSolver<'m, D: Dynamics> {
 /// Default of [`StiffSolver::jacobian_reuse`]: on the bundled sidestep one Jacobian per 5
 /// steps leaves steps and peak-load accuracy as they are and runs 12 % faster (16.9
 /// against 19.3 ms); over 40 perturbed heel strikes it is 1 against 0 beyond 0.1 % of the
-/// reference (see [`crate::simulate::Method::tolerances`]; `tests/stiff_methods.rs`,
+/// reference (see [`crate::config::Method::tolerances`]; `tests/stiff_methods.rs`,
 /// `measure_methods`).
 pub const JACOBIAN_REUSE: usize = 5;
-
-/// Relative step of the L_CE forward difference, in optimal CE lengths.
-const LCE_STEP: f64 = 1e-7;
 
 impl<'m, D: Dynamics> StiffSolver<'m, D> {
     pub fn new(model: &'m Model, dynamics: &'m D) -> StiffSolver<'m, D> {
@@ -134,12 +144,10 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
         let nm = s.nmuscle;
         let mut moves = vec![false; nq];
         for g in &model.contacts {
-            let mut link = Some(model.segments[g.segment].link);
-            while let Some(l) = link {
+            for l in model.ancestors(model.segments[g.segment].link) {
                 if let Some(d) = model.links[l].dof {
                     moves[d] = true;
                 }
-                link = model.links[l].parent;
             }
         }
         let movers: Vec<usize> = (0..nq).filter(|&k| moves[k]).collect();
@@ -147,12 +155,8 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
             .contacts
             .iter()
             .map(|g| {
-                let mut chain = vec![];
-                let mut link = Some(model.segments[g.segment].link);
-                while let Some(l) = link {
-                    chain.push(l);
-                    link = model.links[l].parent;
-                }
+                let mut chain: Vec<usize> =
+                    model.ancestors(model.segments[g.segment].link).collect();
                 chain.reverse();
                 chain
             })
@@ -236,28 +240,16 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
                     }
                     any = true;
                     let fz = self.forces[3 * i + 2];
-                    let mu = match g.mu_load {
-                        MuLoad::Total => summary.mu_total,
-                        MuLoad::Element => friction_coefficient(fz, g.friction_f0),
-                    };
-                    let limit = mu * fz;
-                    let bf = g.friction_damping;
+                    let mu = element_friction_coefficient(g, summary.mu_total, fz);
                     let (vx, vy) = (self.vel[3 * i], self.vel[3 * i + 1]);
-                    let band = |v: f64| limit > 0.0 && bf * v.abs() <= limit;
-                    let (wx, wy) = match g.friction_mode {
-                        FrictionMode::PerAxis => (
-                            if band(vx) { bf } else { 0.0 },
-                            if band(vy) { bf } else { 0.0 },
-                        ),
-                        FrictionMode::Vector => {
-                            if band(vx.hypot(vy)) {
-                                (bf, bf)
-                            } else {
-                                (0.0, 0.0)
-                            }
-                        }
-                    };
-                    let wz = if fz > 0.0 { g.damping * (-z) } else { 0.0 };
+                    let [wx, wy] = friction_force_damping(
+                        g.friction_mode,
+                        g.friction_damping,
+                        mu * fz,
+                        vx,
+                        vy,
+                    );
+                    let wz = vertical_force_damping(g.stiffness, g.damping, z, self.vel[3 * i + 2]);
                     self.weights[i] = [wx, wy, wz];
                 }
             }
@@ -267,11 +259,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
                 self.add_group_damping(g, q);
             }
         }
-        for (w, (_, b)) in model.wobbling.iter().zip(&cfg.wobbling) {
-            for (&c, b) in w.coordinates.iter().zip(b) {
-                self.damping[c * nq + c] += b;
-            }
-        }
+        add_wobbling_damping(&model.wobbling, &cfg.wobbling, nq, &mut self.damping);
 
         // A locked coordinate has no dynamics of its own: identity mass row and column,
         // no damping, so its stage increments stay zero.
@@ -289,12 +277,8 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
         let (da, dl) = self.diag.split_at_mut(nm);
         for (i, m) in self.muscles.iter().enumerate() {
             let s = cfg.controls.stimulation(model.muscles[i].group, t);
-            da[i] = -(C1 * s + C2);
-            let lm = muscle_length(m, q);
-            let step = LCE_STEP * m.lce_opt;
-            let (v0, _) = contraction_velocity(m, lm, act[i], lce[i]);
-            let (v1, _) = contraction_velocity(m, lm, act[i], lce[i] + step);
-            let slope = (v1 - v0) / step;
+            da[i] = activation_rate_derivative(s);
+            let slope = contraction_velocity_derivative(m, muscle_length(m, q), act[i], lce[i]);
             dl[i] = if slope < 0.0 { slope } else { 0.0 };
         }
         self.last_t = t;
@@ -368,24 +352,11 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
         let links = &self.model.links;
         let chain = &self.chains[g];
         for (n, &l) in chain.iter().enumerate() {
-            let link = &links[l];
-            let qi = link.dof.map_or(0.0, |d| q[d]);
-            let (rel, origin) = match link.motion {
-                Motion::Revolute(axis) => (
-                    link.rotation
-                        * Rotation3::from_axis_angle(&Unit::new_normalize(axis), qi).matrix(),
-                    link.translation,
-                ),
-                Motion::Prismatic(axis) => {
-                    (link.rotation, link.translation + link.rotation * axis * qi)
-                }
-                Motion::Fixed => (link.rotation, link.translation),
-            };
+            let (rel, origin) = link_placement(&links[l], q);
             let (rot, pos) = if n == 0 {
                 (rel, origin)
             } else {
-                let (pr, pp) = (self.link_rot[n - 1], self.link_pos[n - 1]);
-                (pr * rel, pp + pr * origin)
+                world_pose(&self.link_rot[n - 1], &self.link_pos[n - 1], &rel, &origin)
             };
             self.link_rot[n] = rot;
             self.link_pos[n] = pos;
@@ -538,78 +509,17 @@ impl<D: Dynamics> WSolver for Bound<'_, '_, D> {
     }
 }
 
-/// In-place Cholesky factorisation `A = L L^T` of the symmetric positive definite
-/// `n x n` row-major `a` (lower triangle read and overwritten; the upper part is not
-/// touched), column by column so that every dot product runs over contiguous row
-/// prefixes. `inv_pivot` (n) receives `1 / L_jj`. A non-positive pivot (a broken
-/// state) gives NaN, which the caller's error control rejects.
-pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize, inv_pivot: &mut [f64]) {
-    for j in 0..n {
-        let rest = &mut a[j * n..];
-        let (row_j, below) = rest.split_at_mut(n);
-        let d = (row_j[j] - dot(&row_j[..j], &row_j[..j])).sqrt();
-        row_j[j] = d;
-        let inv_d = 1.0 / d;
-        inv_pivot[j] = inv_d;
-        for row_i in below.chunks_exact_mut(n) {
-            row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) * inv_d;
-        }
-    }
-}
-
-/// Overwrites `w` (n) with `(L L^T)^-1 w` for a factor of [`cholesky_in_place`].
-pub(crate) fn cholesky_solve(factor: &[f64], inv_pivot: &[f64], w: &mut [f64]) {
-    let n = w.len();
-    for (i, row) in factor.chunks_exact(n).enumerate() {
-        w[i] = (w[i] - dot(&row[..i], &w[..i])) * inv_pivot[i];
-    }
-    // L^T x = w by columns of L^T (rows of L): subtract each solved x_i at once.
-    for (i, row) in factor.chunks_exact(n).enumerate().rev() {
-        let xi = w[i] * inv_pivot[i];
-        w[i] = xi;
-        for (wk, l) in w[..i].iter_mut().zip(&row[..i]) {
-            *wk -= l * xi;
-        }
-    }
-}
-
-/// Dot product with four partial sums, so the additions do not form one long
-/// dependency chain (the triangular solves are latency bound otherwise).
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ar, br) = (ac.remainder(), bc.remainder());
-    for (x, y) in ac.zip(bc) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let mut tail = 0.0;
-    for (x, y) in ar.iter().zip(br) {
-        tail += x * y;
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::simulate::{vertical_coordinate, Rhs};
+    use crate::rhs::Rhs;
+    use crate::simulate::vertical_coordinate;
     use crate::GenericDynamics;
     use nalgebra::{DMatrix, DVector};
     use rand::rngs::StdRng;
     use rand::{Rng, SeedableRng};
 
-    fn model() -> Model {
-        Model::load(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../model/mclean2003.yaml"
-        ))
-        .expect("reference model loads")
-    }
+    use crate::reference_model as model;
 
     /// A state with the foot partly below the floor: random posture and speeds
     /// (`speed` scales u), lowered so that the lowest contact point is `depth` deep,
