@@ -52,7 +52,9 @@ criterion_group!(benches, dynamics);
 /// whole 200 ms sidestep with the default integrator (and with Dormand-Prince).
 fn simulation(c: &mut Criterion) {
     use stance::io::{read_controls, read_heelstrike};
-    use stance_runtime::simulate::{initial_state, Method, Rhs, Simulator, Trajectory};
+    use stance_runtime::config::Method;
+    use stance_runtime::rhs::Rhs;
+    use stance_runtime::simulate::{initial_state, Simulator, Trajectory};
     let model = reference();
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let heel = read_heelstrike(&root.join("data/sidestep/heelstrike.yaml"), &model)

@@ -14,8 +14,10 @@ use nalgebra::{linalg::Schur, Complex, DMatrix, DVector};
 use stance::bench::{bench_case, BenchCase, SIM_TOLERANCES};
 use stance_generated::mclean2003::Folded;
 use stance_model::Model;
+use stance_runtime::config::RunConfig;
 use stance_runtime::muscle::{contraction_velocity, muscle_length};
-use stance_runtime::simulate::{initial_state, Rhs, RunConfig, Simulator, Trajectory};
+use stance_runtime::rhs::Rhs;
+use stance_runtime::simulate::{initial_state, Simulator, Trajectory};
 use stance_runtime::{Integrator, Tolerances};
 use std::time::Instant;
 

@@ -5,7 +5,9 @@
 
 use stance_generated::mclean2003::{Folded, NQ, NSEGMENT};
 use stance_model::Model;
-use stance_runtime::simulate::{initial_state, Controls, Rhs, RunConfig, Simulator, Trajectory};
+use stance_runtime::config::{Controls, RunConfig};
+use stance_runtime::rhs::Rhs;
+use stance_runtime::simulate::{initial_state, Simulator, Trajectory};
 use stance_runtime::{Dynamics, Integrator, Stats, Tolerances};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -189,7 +191,7 @@ pub const RHS_STATE_TIME: f64 = 0.03;
 pub fn bench_config(model: &Model) -> Result<(BenchCase, RunConfig), String> {
     let hs = bench_case(model)?;
     let mut cfg = hs.cfg.clone();
-    cfg.method = stance_runtime::simulate::Method::DormandPrince;
+    cfg.method = stance_runtime::config::Method::DormandPrince;
     cfg.tolerances = Tolerances {
         max_steps: cfg.tolerances.max_steps,
         ..Tolerances::new(SIM_TOLERANCES.0, SIM_TOLERANCES.1)
@@ -297,4 +299,3 @@ pub fn simulation_cost(
         threads,
     })
 }
-

@@ -42,8 +42,7 @@ pub fn load_model(path: &Path) -> Result<Model> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("urdf"))
     {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| Error::io(path, "cannot read", e))?;
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "cannot read", e))?;
         return Ok(stance_model::urdf::from_urdf(
             &text,
             &path.display().to_string(),

@@ -334,7 +334,11 @@ fn main() -> ExitCode {
                 seed,
                 max_evaluations,
                 stall_evaluations: 3_000,
-                ..fit::FitOptions::new(bundled::model(), bundled::synthetic_dataset(), out.join("fit"))
+                ..fit::FitOptions::new(
+                    bundled::model(),
+                    bundled::synthetic_dataset(),
+                    out.join("fit"),
+                )
             };
             let terminal = Terminal::new(false);
             fit::run(&opts, &terminal)
@@ -401,9 +405,11 @@ fn main() -> ExitCode {
                 }
             })
         }
-        Command::Merge { out, shards } => stance::montecarlo::merge(&out, &shards, &Terminal::new(false))
-            .map(|_| ())
-            .map_err(String::from),
+        Command::Merge { out, shards } => {
+            stance::montecarlo::merge(&out, &shards, &Terminal::new(false))
+                .map(|_| ())
+                .map_err(String::from)
+        }
         Command::Bench { seconds } => bench::run(seconds),
     };
     match result {

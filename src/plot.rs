@@ -1,9 +1,9 @@
 //! The plot kit: the font compiled into the binary, panels of lines over time, and figures
 //! written to PNG.
 
+use crate::io::{persist, temp_path};
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use crate::io::{persist, temp_path};
 use std::path::Path;
 
 pub const FONT: &str = "sans-serif";

@@ -235,7 +235,11 @@ mod tests {
         assert_eq!(draw(7, 42), draw(7, 42));
         assert_ne!(draw(7, 42)[0], draw(7, 43)[0]);
         assert_ne!(draw(7, 42)[0], draw(8, 42)[0]);
-        let (mut a, mut b, mut c) = (Stream::new(7, 2, 3), Stream::new(7, 2, 3), Stream::new(7, 2, 4));
+        let (mut a, mut b, mut c) = (
+            Stream::new(7, 2, 3),
+            Stream::new(7, 2, 3),
+            Stream::new(7, 2, 4),
+        );
         let (x, y, z) = (a.uniform(), b.uniform(), c.uniform());
         assert_eq!(x.to_bits(), y.to_bits());
         assert_ne!(x.to_bits(), z.to_bits());

@@ -8,8 +8,8 @@
 
 use crate::bundled;
 use crate::io::{read_controls, read_heelstrike, write_atomic};
-use crate::trials::Mapping;
 use crate::rng::SampleRng;
+use crate::trials::Mapping;
 use stance_generated::mclean2003::Folded;
 use stance_model::{AxisKind, Model};
 use stance_runtime::simulate::{Simulator, Trajectory};
@@ -284,5 +284,3 @@ fn readme(trials: usize, seed: u64) -> String {
         VARIABILITY.noise_force_n
     )
 }
-
-

@@ -6,12 +6,11 @@ use crate::fit::problem::{rms_over_sd, simulated_variables, Problem};
 use crate::fit::run::{fit_speed_filter_note, fitted_parameters};
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
-use crate::simulation::Engine;
 use crate::plot::{figure, panel, COLORS};
 use crate::simulation::knee_peaks;
+use crate::simulation::Engine;
 use crate::trials::{
-    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED,
-    SAMPLES,
+    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED, SAMPLES,
 };
 use plotters::prelude::*;
 use stance_model::Model;
@@ -386,7 +385,9 @@ pub fn run(
     let x = fitted_parameters(fit_json)?;
     let engine = Engine::for_model(&model);
     if let Some(note) = engine.note() {
-        monitor.note(&format!("note: {note}; validating with the generic dynamics"));
+        monitor.note(&format!(
+            "note: {note}; validating with the generic dynamics"
+        ));
     }
     Ok(validate_with(
         &model,

@@ -8,16 +8,17 @@
 //! `stance fit` on the bundled data instead of fitting).
 
 use stance::fit::generic_start;
-use stance::io::read_controls;
-use stance::fit::Problem;
-use stance::simulation::Layout;
 use stance::fit::optimize::{
-    AnnealConfig, CmaesConfig, Algorithm, Minimizer, Objective, Optimizer, Settings,
+    Algorithm, AnnealConfig, CmaesConfig, Minimizer, Objective, Optimizer, Settings,
 };
+use stance::fit::Problem;
+use stance::io::read_controls;
+use stance::simulation::Layout;
 use stance::trials::{read_dataset, Target};
 use stance_generated::mclean2003::Folded;
 use stance_model::Model;
-use stance_runtime::simulate::{RunConfig, Simulator, Trajectory};
+use stance_runtime::config::RunConfig;
+use stance_runtime::simulate::{Simulator, Trajectory};
 use std::path::Path;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
@@ -129,7 +130,12 @@ impl Objective for Costs<'_, '_> {
         let v: Vec<f64> = batch
             .par_iter()
             .map_init(
-                || (Simulator::new(p.scenario.model, p.scenario.dynamics), Trajectory::default()),
+                || {
+                    (
+                        Simulator::new(p.scenario.model, p.scenario.dynamics),
+                        Trajectory::default(),
+                    )
+                },
                 |(s, t), x| {
                     let j = p.cost(s, x, t);
                     match &self.1 {
@@ -238,7 +244,7 @@ fn fit_recovers_the_synthetic_truth() {
         .unwrap();
     problem
         .scenario
-            .simulate(&mut sim, &truth, &problem.q0, &problem.u0, &mut truth_t)
+        .simulate(&mut sim, &truth, &problem.q0, &problem.u0, &mut truth_t)
         .unwrap();
     let truth_j = problem.cost(&mut sim, &truth, &mut Trajectory::default());
     let fit_j = problem.cost(&mut sim, &outcome.best_x, &mut Trajectory::default());
@@ -254,8 +260,10 @@ fn fit_recovers_the_synthetic_truth() {
             .iter()
             .map(|(q, u)| {
                 let mut t = Trajectory::default();
-                problem.scenario
-            .simulate(&mut sim, x, q, u, &mut t).unwrap();
+                problem
+                    .scenario
+                    .simulate(&mut sim, x, q, u, &mut t)
+                    .unwrap();
                 peaks(&t)
             })
             .collect();

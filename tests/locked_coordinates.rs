@@ -4,7 +4,9 @@ use stance::bundled;
 use stance::simulation::load_inputs;
 use stance_generated::{double_pendulum, mclean2003::Folded};
 use stance_model::Model;
-use stance_runtime::simulate::{Method, Rhs, RunConfig, Simulator, Trajectory};
+use stance_runtime::config::{Method, RunConfig};
+use stance_runtime::rhs::Rhs;
+use stance_runtime::simulate::{Simulator, Trajectory};
 use stance_runtime::{Dynamics, GenericDynamics, Integrator, Tolerances};
 
 const G: f64 = 9.81;
@@ -116,8 +118,12 @@ fn locked_pendulum_conserves_energy_and_holds_its_angle() {
 }
 
 fn run_with_subtalar_locked(method: Method) -> (Vec<f64>, Trajectory, Trajectory) {
-    let (model, heel, cfg) =
-        load_inputs(&bundled::model(), &bundled::sidestep_controls(), &bundled::sidestep_heelstrike()).unwrap();
+    let (model, heel, cfg) = load_inputs(
+        &bundled::model(),
+        &bundled::sidestep_controls(),
+        &bundled::sidestep_heelstrike(),
+    )
+    .unwrap();
     let k = model.coordinate_index("subtalar_inversion").unwrap();
     let d = Folded;
     let mut sim = Simulator::new(&model, &d);
@@ -173,8 +179,12 @@ fn locked_subtalar_stays_at_its_heel_strike_angle_with_either_method() {
 /// equations of motion, (M qdd_locked)_F = (M qdd_free)_F, with qdd_L = 0.
 #[test]
 fn locked_accelerations_satisfy_the_free_equations_of_motion() {
-    let (model, heel, cfg) =
-        load_inputs(&bundled::model(), &bundled::sidestep_controls(), &bundled::sidestep_heelstrike()).unwrap();
+    let (model, heel, cfg) = load_inputs(
+        &bundled::model(),
+        &bundled::sidestep_controls(),
+        &bundled::sidestep_heelstrike(),
+    )
+    .unwrap();
     let d = Folded;
     let nq = model.nq();
     let locked: Vec<usize> = ["subtalar_inversion", "hip_adduction"]

@@ -1,14 +1,15 @@
 //! `stance montecarlo` and `stance merge` end to end: results independent of threads,
 //! shards and interruptions; the sampler's statistics; the unperturbed run; failures.
 
-use stance::io::read_controls;
 use stance::fit::Problem;
-use stance::simulation::Layout;
+use stance::io::read_controls;
 use stance::montecarlo::table::{parse_row, split_fields, Row};
 use stance::montecarlo::Sampler;
+use stance::simulation::Layout;
 use stance::trials::{read_dataset, Target};
 use stance_model::Model;
-use stance_runtime::simulate::{RunConfig, Simulator, Trajectory};
+use stance_runtime::config::RunConfig;
+use stance_runtime::simulate::{Simulator, Trajectory};
 use stance_runtime::Dynamics;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};

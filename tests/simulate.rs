@@ -32,8 +32,12 @@ fn model() -> Model {
 
 #[test]
 fn bundled_sidestep_is_physical() {
-    let (model, heel, cfg) =
-        load_inputs(&bundled::model(), &bundled::sidestep_controls(), &bundled::sidestep_heelstrike()).unwrap();
+    let (model, heel, cfg) = load_inputs(
+        &bundled::model(),
+        &bundled::sidestep_controls(),
+        &bundled::sidestep_heelstrike(),
+    )
+    .unwrap();
     let o = simulate(&model, &heel, &cfg).unwrap();
     let t = &o.traj;
     assert_eq!(o.engine, stance::simulation::EngineKind::Folded);

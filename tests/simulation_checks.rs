@@ -7,9 +7,9 @@ use stance::bench::{bench_case, BenchCase, SIM_TOLERANCES};
 use stance_codegen::formulation::{transforms, world_poses, Values};
 use stance_generated::mclean2003::Folded;
 use stance_model::Model;
-use stance_runtime::simulate::{
-    initial_state, Rhs, RunConfig, SimulationError, Simulator, Trajectory,
-};
+use stance_runtime::config::RunConfig;
+use stance_runtime::rhs::Rhs;
+use stance_runtime::simulate::{initial_state, SimulationError, Simulator, Trajectory};
 use stance_runtime::{IntegrationError, Integrator, Tolerances};
 
 fn reference() -> Model {
@@ -28,7 +28,7 @@ fn sample(model: &Model) -> BenchCase {
 /// and were tuned for it.
 fn with_tolerances(cfg: &RunConfig, rel: f64, abs: f64) -> RunConfig {
     RunConfig {
-        method: stance_runtime::simulate::Method::DormandPrince,
+        method: stance_runtime::config::Method::DormandPrince,
         tolerances: Tolerances {
             max_steps: 2_000_000,
             ..Tolerances::new(rel, abs)

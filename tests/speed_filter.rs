@@ -319,7 +319,9 @@ fn unevenly_sampled_kinematics_are_refused_when_filtering() {
     let (mut kin, grf, mapping) = trial01();
     kin.columns[0][5] += 0.004;
     let f = SpeedFilter::new(12.0, "--speed-filter-hz").unwrap();
-    let e = read_trials_with(&model(), &kin, &grf, &mapping, Some(&f)).unwrap_err().to_string();
+    let e = read_trials_with(&model(), &kin, &grf, &mapping, Some(&f))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.starts_with(&format!("{}: time steps from", kin.file)),
         "{e}"

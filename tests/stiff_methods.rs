@@ -1,4 +1,4 @@
-//! Rosenbrock-W (ROS34PW2 with the structured W-matrix of `stance_runtime::stiff`)
+//! Rosenbrock-W (ROS34PW2 with the structured W-matrix of `stance_runtime::jacobian`)
 //! against Dormand-Prince 5(4) on the bundled 200 ms sidestep (`data/sidestep`, the
 //! generated runtime-parameter dynamics that `stance simulate` uses).
 //!
@@ -6,45 +6,30 @@
 //! measurement tables (`STIFF_REPEATS` timed runs per row, default 20; `STIFF_SAMPLES`
 //! perturbed heel strikes for the robustness check, default 40).
 
-use stance::io::HeelStrike;
 use stance::bundled;
+use stance::io::HeelStrike;
 use stance::simulation::load_inputs;
 use stance_generated::mclean2003::Param;
 use stance_model::Model;
-use stance_runtime::rosenbrock::Rosenbrock;
-use stance_runtime::simulate::{initial_state, Method, Rhs, RunConfig, Simulator, Trajectory};
-use stance_runtime::stiff::StiffSolver;
+use stance_runtime::config::{Method, RunConfig};
+use stance_runtime::integrate::rosenbrock::Rosenbrock;
+use stance_runtime::jacobian::StiffSolver;
+use stance_runtime::rhs::Rhs;
+use stance_runtime::simulate::{initial_state, Simulator, Trajectory};
 use stance_runtime::Tolerances;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use stance_runtime::alloc_count::{self, CountingAllocator};
 use std::time::Instant;
 
-/// Counts allocations per thread (the harness's other threads do not count).
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        System.alloc(layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        System.realloc(ptr, layout, size)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator::new();
 
 fn inputs() -> (Model, HeelStrike, RunConfig) {
-    load_inputs(&bundled::model(), &bundled::sidestep_controls(), &bundled::sidestep_heelstrike()).unwrap()
+    load_inputs(
+        &bundled::model(),
+        &bundled::sidestep_controls(),
+        &bundled::sidestep_heelstrike(),
+    )
+    .unwrap()
 }
 
 const PEAK_NAMES: [&str; 4] = [
@@ -180,7 +165,7 @@ fn integrate_without_allocating(model: &Model, heel: &HeelStrike, cfg: &RunConfi
     let mut stiff = StiffSolver::new(model, &d);
     let mut integ = Rosenbrock::new(y.len());
     let mut outputs = 0;
-    let before = ALLOCATIONS.with(Cell::get);
+    let before = alloc_count::allocations();
     let stats = integ
         .integrate(
             |t, y, dy| rhs.eval(cfg, t, y, dy),
@@ -193,11 +178,13 @@ fn integrate_without_allocating(model: &Model, heel: &HeelStrike, cfg: &RunConfi
             |_, _| outputs += 1,
         )
         .unwrap();
-    let count = ALLOCATIONS.with(Cell::get) - before;
+    let count = alloc_count::allocations() - before;
     assert_eq!(count, 0, "the integration allocated {count} times");
+    let seen = alloc_count::allocations_during(|| drop(std::hint::black_box(vec![1u8; 16])));
+    assert!(seen > 0, "the counting allocator is installed");
     assert_eq!(outputs, 51);
     assert!(
-        stiff.jacobians() * stance_runtime::stiff::JACOBIAN_REUSE >= stats.steps
+        stiff.jacobians() * stance_runtime::jacobian::JACOBIAN_REUSE >= stats.steps
             && stats.steps > 50,
         "{stats:?}"
     );
@@ -359,7 +346,7 @@ fn measure_methods() {
             ));
         }
     }
-    sim.stiff.jacobian_reuse = stance_runtime::stiff::JACOBIAN_REUSE;
+    sim.stiff.jacobian_reuse = stance_runtime::jacobian::JACOBIAN_REUSE;
 
     println!(
         "\n| method   rel   abs   | steps | rejected | rhs calls | Jacobians | wall ms | CPU ms | \
@@ -397,7 +384,7 @@ fn measure_methods() {
     use stance_model::AxisKind;
     let samples = env_usize("STIFF_SAMPLES", 40);
     // (method, rel, abs, Jacobian reuse)
-    let reuse = stance_runtime::stiff::JACOBIAN_REUSE;
+    let reuse = stance_runtime::jacobian::JACOBIAN_REUSE;
     let configs = [
         (Method::DormandPrince, 1e-6, 1e-8, reuse),
         (Method::DormandPrince, 1e-5, 1e-7, reuse),

@@ -9,7 +9,8 @@
 
 use stance_generated::{mclean2003::Folded, Engine};
 use stance_model::{AxisKind, Model};
-use stance_runtime::simulate::{Controls, RunConfig, Simulator, Trajectory};
+use stance_runtime::config::{Controls, RunConfig};
+use stance_runtime::simulate::{Simulator, Trajectory};
 use stance_runtime::Dynamics;
 use std::time::Instant;
 

@@ -30,16 +30,6 @@ pub use generic::GenericDynamics;
 pub use integrate::dopri5::Integrator;
 pub use integrate::{IntegrationError, Stats, Tolerances};
 
-// ---- Compatibility shims: old module paths, to delete once the stance crate imports the
-// new ones. (Item-level shims live in their old modules, marked the same way:
-// simulate.rs re-exports config::{Controls, Method, RunConfig, NODE_TIMES} and rhs::Rhs,
-// integrate/mod.rs re-exports dopri5::Integrator.)
-// old path, kept until the stance crate imports the new one
-pub use integrate::rosenbrock;
-// old path, kept until the stance crate imports the new one
-pub use jacobian as stiff;
-// ---- end of compatibility shims
-
 /// The bundled reference model (`model/mclean2003.yaml`), for unit tests.
 #[cfg(test)]
 pub(crate) fn reference_model() -> stance_model::Model {

@@ -12,12 +12,8 @@ use crate::Dynamics;
 use stance_model::{AxisKind, Model, Motion};
 use std::fmt;
 
-// old path, kept until the stance crate imports the new one (this module's own code
-// uses Method and RunConfig through it: keep `use crate::config::{Method, RunConfig};`)
-pub use crate::config::{Controls, Method, RunConfig, NODE_TIMES};
-// old path, kept until the stance crate imports the new one (this module's own code
-// uses Rhs through it: keep `use crate::rhs::Rhs;`)
-pub use crate::rhs::Rhs;
+use crate::config::{Method, RunConfig};
+use crate::rhs::Rhs;
 
 /// Why a run failed.
 #[derive(Debug, Clone, PartialEq)]

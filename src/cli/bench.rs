@@ -3,11 +3,11 @@
 //! whole simulations: the bundled sidestep at the default method and tolerances, then the
 //! bench's own heel strike ([`crate::bench::bench_case`]) with both methods.
 
-use crate::bench::{bench_config, measure, simulation_cost, BenchCase, RHS_STATE_TIME, REFERENCE};
+use crate::bench::{bench_config, measure, simulation_cost, BenchCase, REFERENCE, RHS_STATE_TIME};
 use crate::{bundled, simulation};
 use stance_generated::mclean2003::{Folded, Param};
 use stance_model::Model;
-use stance_runtime::simulate::{Method, RunConfig};
+use stance_runtime::config::{Method, RunConfig};
 use stance_runtime::GenericDynamics;
 
 pub fn run(seconds: f64) -> Result<(), String> {

@@ -2,8 +2,8 @@
 
 use crate::load_model as load;
 use serde_json::{json, Map, Value};
-use stance_model::Model;
 use stance_generated::Engine;
+use stance_model::Model;
 use stance_runtime::{Dynamics, GenericDynamics};
 use std::path::Path;
 
@@ -162,7 +162,12 @@ pub fn run(model_path: &Path, state_path: &Path, engine: &str) -> Result<(), Str
     let model = load(model_path)?;
     let state = read_state(state_path, &model)?;
     let value = match engine {
-        "generic" => evaluate(&GenericDynamics::new(model.clone()), &model, &state, "generic"),
+        "generic" => evaluate(
+            &GenericDynamics::new(model.clone()),
+            &model,
+            &state,
+            "generic",
+        ),
         "generated" => {
             let engine = Engine::for_model(&model);
             if let Some(note) = engine.note() {
@@ -172,7 +177,11 @@ pub fn run(model_path: &Path, state_path: &Path, engine: &str) -> Result<(), Str
             }
             evaluate(&engine, &model, &state, "generated")
         }
-        other => return Err(format!("unknown engine '{other}': use generic or generated")),
+        other => {
+            return Err(format!(
+                "unknown engine '{other}': use generic or generated"
+            ))
+        }
     };
     println!(
         "{}",

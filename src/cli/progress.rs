@@ -55,7 +55,8 @@ impl Monitor for Terminal {
             return;
         }
         self.bar.set_length(total);
-        self.bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        self.bar
+            .set_draw_target(indicatif::ProgressDrawTarget::stderr());
         self.bar.set_style(
             ProgressStyle::with_template(&Self::template(unit))
                 .expect("valid template")

@@ -4,7 +4,8 @@
 pub use crate::simulation::scenario::{Layout, Scenario, DAMPING_BOUNDS, STIFFNESS_BOUNDS};
 use crate::trials::{Target, MEASURED, SAMPLES};
 use stance_model::Model;
-use stance_runtime::simulate::{RunConfig, Simulator, Trajectory, NODE_TIMES};
+use stance_runtime::config::{RunConfig, NODE_TIMES};
+use stance_runtime::simulate::{Simulator, Trajectory};
 use stance_runtime::Dynamics;
 
 /// The simulated values of the measured variables at 1..200 ms, in [`MEASURED`] order.

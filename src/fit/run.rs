@@ -4,21 +4,21 @@
 //! `controls.yaml`.
 
 use crate::fit::optimize::{
-    self, AnnealConfig, Checkpoint, CmaesConfig, Algorithm, Minimizer, Objective, Optimizer, Outcome,
-    Progress, Settings,
+    self, Algorithm, AnnealConfig, Checkpoint, CmaesConfig, Minimizer, Objective, Optimizer,
+    Outcome, Progress, Settings,
 };
 use crate::fit::problem::{generic_start, Problem};
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
 use crate::simulation::Engine;
 use crate::trials::{
-    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED,
-    SAMPLES,
+    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED, SAMPLES,
 };
 use rayon::prelude::*;
 use serde_json::json;
 use stance_model::Model;
-use stance_runtime::simulate::{RunConfig, Trajectory};
+use stance_runtime::config::RunConfig;
+use stance_runtime::simulate::Trajectory;
 use stance_runtime::Dynamics;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -171,7 +171,11 @@ impl<D: Dynamics> Objective for SimObjective<'_, '_, D> {
     }
 }
 
-fn method(name: &str, population: Option<usize>, restarts: Option<u32>) -> Result<Algorithm, String> {
+fn method(
+    name: &str,
+    population: Option<usize>,
+    restarts: Option<u32>,
+) -> Result<Algorithm, String> {
     match (name, population, restarts) {
         ("anneal", None, None) => Ok(Algorithm::Anneal(AnnealConfig::quick())),
         ("anneal", Some(_), _) => {

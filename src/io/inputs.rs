@@ -32,7 +32,7 @@
 
 use serde::Deserialize;
 use stance_model::{AxisKind, Model};
-use stance_runtime::simulate::{Controls, RunConfig, NODE_TIMES};
+use stance_runtime::config::{Controls, RunConfig, NODE_TIMES};
 use std::collections::BTreeMap;
 use std::path::Path;
 

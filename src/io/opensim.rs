@@ -97,6 +97,9 @@ mod tests {
         assert_eq!(back.columns[1], [-20.5, -20.25]);
         assert_eq!(back.in_degrees, Some(true));
         let csv = ts.csv();
-        assert!(csv.starts_with("time_s,\"knee_deg (+ extension, \"\"a\"\")\"\n"), "{csv}");
+        assert!(
+            csv.starts_with("time_s,\"knee_deg (+ extension, \"\"a\"\")\"\n"),
+            "{csv}"
+        );
     }
 }

@@ -15,7 +15,11 @@ pub fn merge(out: &Path, shard_dirs: &[PathBuf], monitor: &dyn Monitor) -> crate
     merge_shards(out, shard_dirs, monitor).map_err(crate::Error::Config)
 }
 
-fn merge_shards(out: &Path, shard_dirs: &[PathBuf], monitor: &dyn Monitor) -> Result<PathBuf, String> {
+fn merge_shards(
+    out: &Path,
+    shard_dirs: &[PathBuf],
+    monitor: &dyn Monitor,
+) -> Result<PathBuf, String> {
     if shard_dirs.is_empty() {
         return Err("give the shard folders to merge".into());
     }
@@ -145,11 +149,13 @@ fn merge_shards(out: &Path, shard_dirs: &[PathBuf], monitor: &dyn Monitor) -> Re
         merged.to_json()
     };
     write_atomic(&json, &text)?;
-    monitor.note(&format!("merged {of} shards, {n} samples, into {}", csv.display()));
+    monitor.note(&format!(
+        "merged {of} shards, {n} samples, into {}",
+        csv.display()
+    ));
     let summary = write_report(out, &merged, None)?;
     for line in summary_lines(&summary, out) {
         monitor.note(&line);
     }
     Ok(out.join("summary.md"))
 }
-

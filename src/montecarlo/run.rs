@@ -6,19 +6,18 @@
 //! run is complete, `summary.md`, `percentiles.csv` and `histograms.png`.
 
 use crate::bundled;
-use crate::hash::hash_f64;
 use crate::fit::problem::Problem;
+use crate::fit::run::{fit_speed_filter_note, fitted_parameters};
+use crate::hash::hash_f64;
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
-use crate::simulation::Engine;
 use crate::montecarlo::report::{summary_lines, write_report, Timing};
 use crate::montecarlo::table::{
-    format_row, header, Manifest, PerturbedEntry, ResultsFile, FORMAT, RUN_JSON,
-    SAMPLES_CSV,
+    format_row, header, Manifest, PerturbedEntry, ResultsFile, FORMAT, RUN_JSON, SAMPLES_CSV,
 };
 use crate::montecarlo::{differences, Config, SampleOutcome, Sampler, Shard, Study};
+use crate::simulation::Engine;
 use crate::trials::{read_dataset_with, speed_filter_flag, Target};
-use crate::fit::run::{fit_speed_filter_note, fitted_parameters};
 use stance_model::Model;
 use stance_runtime::Dynamics;
 use std::path::{Path, PathBuf};
@@ -95,7 +94,9 @@ pub fn run(opts: &MonteCarloOptions, monitor: &dyn Monitor) -> crate::Result<Pat
     let x = fitted_parameters(&opts.fit)?;
     let engine = Engine::for_model(&model);
     if let Some(note) = engine.note() {
-        monitor.note(&format!("note: {note}; simulating with the generic dynamics"));
+        monitor.note(&format!(
+            "note: {note}; simulating with the generic dynamics"
+        ));
     }
     Ok(run_with(opts, &model, &engine, &x, monitor)?)
 }
@@ -324,4 +325,3 @@ fn run_with<D: Dynamics>(
     }
     Ok(out.join("summary.md"))
 }
-

@@ -1,7 +1,7 @@
 //! A Slurm batch script for a Monte Carlo run: a job array of shards, then the merge.
 
-use crate::montecarlo::run::{check_options, MonteCarloOptions};
 use crate::fit::fitted_parameters;
+use crate::montecarlo::run::{check_options, MonteCarloOptions};
 use std::path::{Path, PathBuf};
 
 /// A path for a shell script: single-quoted.
@@ -25,11 +25,7 @@ fn absolute(p: &Path) -> PathBuf {
 /// A Slurm batch script that runs the run of `opts` as a job array of `shards` tasks
 /// (shard K into `OUT/shard-K`, `cpus` threads each, resumable) and then merges them
 /// into `OUT`. Submit it with `bash SCRIPT`.
-pub fn slurm_script(
-    opts: &MonteCarloOptions,
-    shards: u64,
-    cpus: usize,
-) -> crate::Result<String> {
+pub fn slurm_script(opts: &MonteCarloOptions, shards: u64, cpus: usize) -> crate::Result<String> {
     script_text(opts, shards, cpus).map_err(crate::Error::Config)
 }
 

@@ -11,8 +11,9 @@ pub use scenario::{Layout, Scenario};
 use crate::io::{read_controls, read_heelstrike, HeelStrike};
 use crate::Result;
 use stance_model::Model;
+use stance_runtime::config::RunConfig;
 use stance_runtime::contact::centre_of_pressure;
-use stance_runtime::simulate::{RunConfig, SimulationError, Simulator, Trajectory};
+use stance_runtime::simulate::{SimulationError, Simulator, Trajectory};
 use stance_runtime::{Dynamics, Stats};
 
 pub use stance_generated::{Engine, EngineKind};

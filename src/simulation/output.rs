@@ -290,7 +290,8 @@ pub fn write_outputs(
             model.name
         )));
     }
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, "cannot create the output folder", e))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| Error::io(out, "cannot create the output folder", e))?;
     let bw = body_weight(model);
     let coords = coordinates_table(model, o);
     let grf = grf_table(o);

@@ -3,7 +3,8 @@
 //! into it. The fit, the validation and the Monte Carlo share it.
 
 use stance_model::Model;
-use stance_runtime::simulate::{RunConfig, SimulationError, Simulator, Trajectory, NODE_TIMES};
+use stance_runtime::config::{RunConfig, NODE_TIMES};
+use stance_runtime::simulate::{SimulationError, Simulator, Trajectory};
 use stance_runtime::Dynamics;
 
 /// Physical bounds of the fitted wobbling-mass values: for a ~50 kg mass, 1.6-20 Hz.

@@ -290,4 +290,3 @@ pub fn speed_filter_flag(hz: Option<f64>) -> Result<Option<SpeedFilter>, String>
 pub fn speed_filter_text(hz: Option<f64>) -> String {
     hz.map_or("none".into(), |hz| format!("{hz} Hz"))
 }
-

@@ -5,7 +5,7 @@ use super::filter::SpeedFilter;
 use crate::io::table::{interpolate, Table};
 use serde::Deserialize;
 use stance_model::{AxisKind, Model};
-use stance_runtime::simulate::RunConfig;
+use stance_runtime::config::RunConfig;
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::Path;

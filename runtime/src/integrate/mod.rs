@@ -22,9 +22,6 @@ pub mod rosenbrock;
 
 use std::fmt;
 
-// old path, kept until the stance crate imports the new one
-pub use dopri5::Integrator;
-
 /// Error control and step limits of an integration ([`dopri5::Integrator::integrate`],
 /// [`rosenbrock::Rosenbrock::integrate`]).
 #[derive(Debug, Clone, Copy, PartialEq)]

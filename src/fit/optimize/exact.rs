@@ -68,9 +68,7 @@ pub mod vec {
         serializer.collect_seq(v.iter().map(|&x| Exact(x)))
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(
-        deserializer: D,
-    ) -> Result<Vec<f64>, D::Error> {
+    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Vec<f64>, D::Error> {
         Ok(Vec::<Exact>::deserialize(deserializer)?
             .into_iter()
             .map(|x| x.0)

@@ -501,8 +501,9 @@ mod tests {
         ];
         let mut rng = Stream::new(1, 99, 0);
         values.extend((0..20_000).map(|_| f64::from_bits(rng.next_u64())));
-        values
-            .extend((0..20_000).map(|_| rng.uniform() * 10f64.powi((rng.next_u64() % 40) as i32 - 20)));
+        values.extend(
+            (0..20_000).map(|_| rng.uniform() * 10f64.powi((rng.next_u64() % 40) as i32 - 20)),
+        );
         let text = json(&Wrap(values.clone()));
         let back: Wrap = serde_json::from_str(&text).unwrap();
         for (a, b) in values.iter().zip(&back.0) {
