@@ -469,3 +469,36 @@ fn input_errors_name_the_file_the_line_and_the_fix() {
     assert_eq!(c.controls.values.len(), model.groups.len());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Regression: when one output of `stance simulate` could not be written, the other nine
+/// stayed in the folder. Now the set is written into a temporary folder first and nothing
+/// is moved into place unless all of it could be written.
+#[test]
+fn simulate_writes_no_half_result_set() {
+    let out = temp_dir("half-set");
+    std::fs::create_dir_all(out.join("grf.csv")).unwrap();
+    let o = stance(&["simulate", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success(), "{}", text(&o.stdout));
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("grf.csv") && err.contains("nothing was written"),
+        "{err}"
+    );
+    let left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(left, ["grf.csv"], "the folder holds only what was there");
+
+    // An earlier complete set is replaced whole.
+    std::fs::remove_dir(out.join("grf.csv")).unwrap();
+    let o = stance(&["simulate", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 10, "{names:?}");
+    assert!(names.iter().all(|n| !n.starts_with('.')), "no temporary left: {names:?}");
+}

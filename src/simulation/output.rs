@@ -11,7 +11,7 @@
 //!   +z internal rotation moment (right leg).
 
 use super::{body_weight, column, peak, summary, Simulation};
-use crate::io::{persist, temp_path, write_atomic, TimeSeries};
+use crate::io::{persist, write_atomic, TimeSeries};
 use crate::plot::{draw_png, panel, COLORS};
 use crate::{Error, Result};
 use plotters::prelude::*;
@@ -276,8 +276,9 @@ pub struct Source<'a> {
 
 /// Writes the result set of simulation `o` into `out` (created): coordinates, ground
 /// reaction force and knee loads with muscles as `.mot`/`.sto` and CSV, `summary.txt`
-/// and PNG plots. Everything is rendered first; files are moved into place only when all
-/// succeeded. Returns the paths written, in order.
+/// and PNG plots. Everything is written into a temporary folder inside `out` first and moved
+/// into place only when all of it succeeded, so a failure leaves the folder as it was.
+/// Returns the paths written, in order.
 pub fn write_outputs(
     out: &Path,
     model: &Model,
@@ -345,36 +346,53 @@ pub fn write_outputs(
     texts.push((out.join("summary.txt"), summary(model, o)));
 
     let t_ms: Vec<f64> = o.traj.time.iter().map(|t| t * 1000.0).collect();
-    let mut pngs: Vec<(PathBuf, PathBuf)> = vec![];
-    let mut plot = |name: &str, draw: &dyn Fn(&Path) -> Result<(), String>| -> Result<(), String> {
-        let path = out.join(name);
-        let tmp = temp_path(&path);
-        let r = draw(&tmp);
-        pngs.push((tmp, path));
-        r
-    };
-    let drawn = plot("angles.png", &|p| angles_plot(p, model, o, &t_ms))
-        .and_then(|_| plot("grf.png", &|p| grf_plot(p, o, bw, &t_ms)))
-        .and_then(|_| {
-            if o.traj.knee.is_empty() {
-                Ok(())
-            } else {
-                plot("knee_loads.png", &|p| knee_plot(p, o, &t_ms))
-            }
-        });
-    if let Err(e) = drawn {
-        for (tmp, _) in &pngs {
-            let _ = std::fs::remove_file(tmp);
+    type Draw<'d> = Box<dyn Fn(&Path) -> std::result::Result<(), String> + 'd>;
+    let mut pngs: Vec<(PathBuf, Draw<'_>)> = vec![
+        (out.join("angles.png"), Box::new(|p: &Path| angles_plot(p, model, o, &t_ms))),
+        (out.join("grf.png"), Box::new(|p: &Path| grf_plot(p, o, bw, &t_ms))),
+    ];
+    if !o.traj.knee.is_empty() {
+        pngs.push((out.join("knee_loads.png"), Box::new(|p: &Path| knee_plot(p, o, &t_ms))));
+    }
+    let targets: Vec<PathBuf> = texts
+        .iter()
+        .map(|(p, _)| p.clone())
+        .chain(pngs.iter().map(|(p, _)| p.clone()))
+        .collect();
+    // Nothing is moved into place unless every file could be written.
+    for path in &targets {
+        if path.exists() && !path.is_file() {
+            return Err(Error::Input(format!(
+                "{}: exists and is not a file, so the result set cannot be written; nothing was written (remove it or choose another --out)",
+                path.display()
+            )));
         }
-        return Err(Error::Input(e));
     }
-    for (path, text) in &texts {
-        write_atomic(path, text)?;
+    let staging = out.join(format!(".stance-simulate.{}.tmp", std::process::id()));
+    let staged = |path: &Path| staging.join(path.file_name().unwrap_or_default());
+    let stage = || -> Result<()> {
+        std::fs::create_dir_all(&staging)
+            .map_err(|e| Error::io(&staging, "cannot create a temporary folder", e))?;
+        for (path, text) in &texts {
+            write_atomic(&staged(path), text)?;
+        }
+        for (path, draw) in &pngs {
+            draw(&staged(path)).map_err(|e| {
+                Error::Input(format!("{}: cannot draw the plot: {e}", path.display()))
+            })?;
+        }
+        Ok(())
+    };
+    if let Err(e) = stage() {
+        let _ = std::fs::remove_dir_all(&staging);
+        return Err(e);
     }
-    for (tmp, path) in &pngs {
-        persist(tmp, path)?;
+    for path in &targets {
+        if let Err(e) = persist(&staged(path), path) {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(e);
+        }
     }
-    let mut written: Vec<PathBuf> = texts.into_iter().map(|(p, _)| p).collect();
-    written.extend(pngs.into_iter().map(|(_, p)| p));
-    Ok(written)
+    let _ = std::fs::remove_dir(&staging);
+    Ok(targets)
 }
