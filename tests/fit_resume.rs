@@ -135,3 +135,117 @@ fn resume_refuses_other_options_or_inputs() {
     let _ = std::fs::remove_dir_all(out);
     let _ = std::fs::remove_dir_all(whole);
 }
+
+fn fit_with(out: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args(["fit", "--quiet", "--checkpoint-every", "20", "--out"])
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// Regression: `fit --max-evaluations 0` exited 0 and wrote `cost_J: null`.
+#[test]
+fn fit_with_no_budget_is_refused() {
+    let out = std::env::temp_dir().join(format!("stance-fit-zero-{}", std::process::id()));
+    let o = fit_with(&out, &["--max-evaluations", "0"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--max-evaluations 0"), "{err}");
+    assert!(!out.join("fit.json").exists());
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// Regression: `fit --resume` before the first checkpoint failed, where montecarlo starts
+/// afresh; now both start afresh and say so.
+#[test]
+fn fit_resume_without_a_checkpoint_starts_afresh() {
+    let out = std::env::temp_dir().join(format!("stance-fit-fresh-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = fit_with(&out, &["--max-evaluations", "20", "--resume"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("nothing to resume"));
+    assert!(out.join("fit.json").exists());
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// Regression: two fits on one --out overwrote each other silently; now the second is
+/// refused while the first runs.
+#[test]
+fn two_fits_cannot_share_a_folder() {
+    let out = std::env::temp_dir().join(format!("stance-fit-twice-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut first = Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args(["fit", "--quiet", "--max-evaluations", "100000", "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until the first fit holds its folder.
+    let start = Instant::now();
+    while !out.join("fit_problem.json").exists() && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let second = fit_with(&out, &["--max-evaluations", "20"]);
+    let _ = first.kill();
+    let _ = first.wait();
+    assert!(!second.status.success(), "the second fit ran");
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(err.contains("another process") && err.contains("--out"), "{err}");
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// Regression: a data set whose values make every simulation fail (here angles in degrees
+/// under `inDegrees=no`) ended with "J = 1000000000000.0" and `valid: false`, never saying
+/// that every simulation failed or why.
+#[test]
+fn a_fit_whose_every_simulation_fails_says_so() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("stance-fit-allfail-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = root.join("data/synthetic_sidestep");
+    let mut yaml = format!(
+        "description: every angle read as radians\nmapping: {}\ntrials:\n",
+        root.join("data/mappings/opensim_right.yaml").display()
+    );
+    for k in 1..=3 {
+        let ik = std::fs::read_to_string(data.join(format!("trial{k:02}_ik.mot"))).unwrap();
+        let name = format!("trial{k:02}");
+        std::fs::write(
+            dir.join(format!("{name}_ik.mot")),
+            ik.replace("inDegrees=yes", "inDegrees=no"),
+        )
+        .unwrap();
+        std::fs::copy(
+            data.join(format!("{name}_grf.mot")),
+            dir.join(format!("{name}_grf.mot")),
+        )
+        .unwrap();
+        yaml.push_str(&format!(
+            "  - {{kinematics: {name}_ik.mot, grf: {name}_grf.mot}}\n"
+        ));
+    }
+    std::fs::write(dir.join("dataset.yaml"), yaml).unwrap();
+    let out = dir.join("fit");
+    let dataset = dir.join("dataset.yaml");
+    let o = fit_with(
+        &out,
+        &[
+            "--max-evaluations",
+            "16",
+            "--dataset",
+            dataset.to_str().unwrap(),
+        ],
+    );
+    assert!(!o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("every one of the") && err.contains("simulations failed"),
+        "{err}"
+    );
+    assert!(!out.join("fit.json").exists());
+    let _ = std::fs::remove_dir_all(dir);
+}

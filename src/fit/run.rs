@@ -7,7 +7,7 @@ use crate::fit::optimize::{
     self, Algorithm, AnnealConfig, Checkpoint, CmaesConfig, Minimizer, Objective, Optimizer,
     Outcome, Progress, Settings,
 };
-use crate::fit::problem::{generic_start, Problem};
+use crate::fit::problem::{generic_start, Problem, FAILED_COST};
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
 use crate::simulation::Engine;
@@ -225,14 +225,22 @@ fn fit_with<D: Dynamics>(
     dynamics: &D,
     monitor: &dyn Monitor,
 ) -> Result<PathBuf, String> {
+    if opts.max_evaluations == 0 {
+        return Err("--max-evaluations 0: a fit needs at least one simulation".into());
+    }
     let filter = speed_filter_flag(opts.speed_filter_hz)?;
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
-    let target = Target::new(trials)?;
+    let target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
     let layout = problem.scenario.layout.clone();
     let (lower, upper) = layout.bounds();
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| format!("{}: cannot create: {e}", opts.out.display()))?;
+    // Two fits must not write one folder: hold a lock on it for the whole run.
+    let lock_path = opts.out.join(".fit.lock");
+    let lock_file = std::fs::File::create(&lock_path)
+        .map_err(|e| format!("{}: cannot create: {e}", lock_path.display()))?;
+    crate::io::lock::lock_exclusive(&lock_file, &opts.out)?;
     let checkpoint = Checkpoint {
         path: opts.out.join("checkpoint.json"),
         every: opts.checkpoint_every,
@@ -246,7 +254,15 @@ fn fit_with<D: Dynamics>(
     )?;
     let problem_file = opts.out.join("fit_problem.json");
     let problem_text = problem_description(opts, &dataset);
-    let mut optimizer = if opts.resume {
+    let resuming = opts.resume && checkpoint.path.exists();
+    if opts.resume && !resuming {
+        // As montecarlo does: an interrupted fit with no checkpoint yet starts afresh.
+        monitor.note(&format!(
+            "nothing to resume in {} (no checkpoint.json yet): starting a new fit",
+            opts.out.display()
+        ));
+    }
+    let mut optimizer = if resuming {
         let mut o = optimize::resume(&checkpoint.path)?;
         o.set_max_evaluations(opts.max_evaluations);
         same_run(&checkpoint.path, &o, &fresh)?;
@@ -292,6 +308,9 @@ fn fit_with<D: Dynamics>(
     })?;
     monitor.finish();
     let seconds = start.elapsed().as_secs_f64();
+    if outcome.best_f >= FAILED_COST {
+        return Err(every_simulation_failed(&problem, &outcome.best_x, outcome.evaluations));
+    }
     write_results(
         opts,
         model,
@@ -357,6 +376,18 @@ fn write_results<D: Dynamics>(
         opts.out.display()
     ));
     Ok(fit_path)
+}
+
+/// Why a fit none of whose simulations succeeded failed: the best point simulated once more.
+fn every_simulation_failed<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64], n: u64) -> String {
+    let s = &problem.scenario;
+    let why = match s.simulate(&mut s.simulator(), x, &problem.q0, &problem.u0, &mut Trajectory::default()) {
+        Err(e) => e.to_string(),
+        Ok(()) => "the simulations ran but their cost was not finite (NaN or infinite values)".into(),
+    };
+    format!(
+        "every one of the {n} simulations failed, so there is no fit (nothing was written but the checkpoint); the best point fails with: {why}; check the data set's initial states (units, inDegrees) and the model"
+    )
 }
 
 /// The fitted controls in the format of data/sidestep/controls.yaml, for `stance simulate`.

@@ -3,6 +3,7 @@
 
 pub mod atomic;
 pub mod inputs;
+pub mod lock;
 pub mod opensim;
 pub mod table;
 

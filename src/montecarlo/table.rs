@@ -433,7 +433,7 @@ impl ResultsFile {
             .truncate(false)
             .open(path)
             .map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
-        lock(&file, path)?;
+        crate::io::lock::lock_exclusive(&file, path)?;
         let existing = read_contents(&mut file, path)?;
         Ok(ResultsFile {
             file,
@@ -485,26 +485,6 @@ impl ResultsFile {
         self.done += count;
         Ok(())
     }
-}
-
-#[cfg(unix)]
-fn lock(file: &File, path: &Path) -> Result<(), String> {
-    use std::os::unix::io::AsRawFd;
-    // SAFETY: flock on an open descriptor; the lock ends with the process.
-    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-    if r == 0 {
-        Ok(())
-    } else {
-        Err(format!(
-            "{}: another process is writing it (locked); two runs cannot share an --out folder",
-            path.display()
-        ))
-    }
-}
-
-#[cfg(not(unix))]
-fn lock(_: &File, _: &Path) -> Result<(), String> {
-    Ok(())
 }
 
 #[cfg(test)]

@@ -1,0 +1,26 @@
+//! An exclusive lock on a run's file, so that two processes cannot write one results folder.
+
+use std::fs::File;
+use std::path::Path;
+
+/// Locks `file` (open, at `path`) for this process until it ends or the file is closed;
+/// refuses at once when another process holds the lock.
+#[cfg(unix)]
+pub fn lock_exclusive(file: &File, path: &Path) -> Result<(), String> {
+    use std::os::unix::io::AsRawFd;
+    // SAFETY: flock on an open descriptor; the lock ends with the process.
+    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(format!(
+            "{}: another process is writing it (locked); two runs cannot share an --out folder",
+            path.display()
+        ))
+    }
+}
+
+#[cfg(not(unix))]
+pub fn lock_exclusive(_: &File, _: &Path) -> Result<(), String> {
+    Ok(())
+}
