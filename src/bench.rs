@@ -12,7 +12,6 @@ use stance_runtime::{Dynamics, Integrator, Stats, Tolerances};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-pub const REFERENCE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/model/mclean2003.yaml");
 
 /// Nanoseconds per call of `f`, from as many calls as fit in `seconds`.
 pub fn time_per_call(seconds: f64, mut f: impl FnMut()) -> f64 {

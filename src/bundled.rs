@@ -1,10 +1,40 @@
 //! The files bundled with stance: the reference model, the plausible sidestep inputs and
 //! the SYNTHETIC data set, and the default results folders.
+//!
+//! They are found at run time, not where the binary was built: in `$STANCE_HOME` when it is
+//! set, else in the current folder or the nearest of its parents that holds
+//! `model/mclean2003.yaml`, else beside the executable (its folder or a parent, as in
+//! `target/release/stance`), else in the source tree the binary was built from.
 
 use std::path::{Path, PathBuf};
 
+/// The file that marks a stance project folder.
+const MARKER: &str = "model/mclean2003.yaml";
+
+/// Where the bundled files are found (see the module's documentation).
+pub fn root() -> PathBuf {
+    if let Some(home) = std::env::var_os("STANCE_HOME") {
+        return PathBuf::from(home);
+    }
+    let holds = |d: &Path| d.join(MARKER).is_file();
+    let from_cwd = std::env::current_dir()
+        .ok()
+        .and_then(|d| d.ancestors().find(|a| holds(a)).map(Path::to_path_buf));
+    let from_exe = || {
+        std::env::current_exe().ok().and_then(|e| {
+            e.ancestors()
+                .skip(1)
+                .find(|a| holds(a))
+                .map(Path::to_path_buf)
+        })
+    };
+    from_cwd
+        .or_else(from_exe)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+}
+
 fn bundled(relative: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
+    root().join(relative)
 }
 
 /// The reference model (McLean, Su & van den Bogert 2003).

@@ -12,7 +12,8 @@ use std::process::ExitCode;
 #[command(
     name = "stance",
     version,
-    about = "Forward-dynamic musculoskeletal simulation with generated equations of motion"
+    about = "Forward-dynamic musculoskeletal simulation with generated equations of motion",
+    after_help = "Bundled files (the reference model, the sidestep inputs, the SYNTHETIC data set) are found at run time: in $STANCE_HOME if set, else in the current folder or the nearest parent holding model/mclean2003.yaml, else beside the executable, else in the source tree it was built from."
 )]
 struct Cli {
     #[command(subcommand)]

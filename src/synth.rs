@@ -83,7 +83,7 @@ pub fn run(out: &Path, trials: usize, seed: u64) -> crate::Result<()> {
     let heel = read_heelstrike(&bundled::sidestep_heelstrike(), &model)?;
     let controls = read_controls(&bundled::sidestep_controls(), &model)?;
     let mapping = Mapping::read(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("data/mappings/opensim_right.yaml"),
+        &bundled::root().join("data/mappings/opensim_right.yaml"),
     )?;
     let mut cfg = controls.run_config(&model);
     cfg.duration = SIMULATED_S;

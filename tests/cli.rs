@@ -1,6 +1,6 @@
 //! The `stance` command line end to end: good input, bad input, and its outputs.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn stance(args: &[&str]) -> Output {
@@ -211,4 +211,46 @@ fn fit_refuses_a_population_it_cannot_use() {
         assert!(stderr(&o).contains(says), "{all:?}: {}", stderr(&o));
         assert!(!out.join("fit.json").exists(), "{all:?} wrote a result");
     }
+}
+
+/// Regression: the bundled defaults resolved to the build tree's absolute path, so an
+/// installed or copied binary read another tree's files. Now they are found at run time:
+/// here in $STANCE_HOME, whose heel strike differs from the build tree's.
+#[test]
+fn bundled_defaults_are_found_at_run_time() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let home = std::env::temp_dir().join(format!("stance-home-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&home);
+    for d in ["model", "data/sidestep"] {
+        std::fs::create_dir_all(home.join(d)).unwrap();
+    }
+    for f in [
+        "model/mclean2003.yaml",
+        "data/sidestep/controls.yaml",
+        "data/sidestep/heelstrike.yaml",
+    ] {
+        std::fs::copy(root.join(f), home.join(f)).unwrap();
+    }
+    let out = home.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args(["simulate", "--out"])
+        .arg(&out)
+        .env("STANCE_HOME", &home)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let want = home.join("data/sidestep/heelstrike.yaml");
+    assert!(stdout.contains(&want.display().to_string()), "{stdout}");
+    // Without the files there, the error names where they were looked for.
+    std::fs::remove_file(home.join("data/sidestep/heelstrike.yaml")).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args(["simulate", "--out"])
+        .arg(&out)
+        .env("STANCE_HOME", &home)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains(&want.display().to_string()));
+    let _ = std::fs::remove_dir_all(home);
 }

@@ -3,7 +3,7 @@
 //! whole simulations: the bundled sidestep at the default method and tolerances, then the
 //! bench's own heel strike ([`crate::bench::bench_case`]) with both methods.
 
-use crate::bench::{bench_config, measure, simulation_cost, BenchCase, REFERENCE, RHS_STATE_TIME};
+use crate::bench::{bench_config, measure, simulation_cost, BenchCase, RHS_STATE_TIME};
 use crate::{bundled, simulation};
 use stance_generated::mclean2003::{Folded, Param};
 use stance_model::Model;
@@ -16,7 +16,7 @@ pub fn run(seconds: f64) -> Result<(), String> {
             "--seconds must be a positive number, got {seconds}"
         ));
     }
-    let model = Model::load(REFERENCE).map_err(|e| e.to_string())?;
+    let model = Model::load(bundled::model()).map_err(|e| e.to_string())?;
     let report = stance_codegen::generate(&model).report;
     let param = Param::new(&model)?;
     let generic = GenericDynamics::new(model.clone());

@@ -145,7 +145,7 @@ fn run_with<D: Dynamics>(
     }
     let filter = speed_filter_flag(opts.speed_filter_hz)?;
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
-    let target = Target::new(trials)?;
+    let target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
     let scenario = &problem.scenario;
     if x.len() != scenario.layout.len() {
@@ -157,7 +157,8 @@ fn run_with<D: Dynamics>(
             scenario.layout.len()
         ));
     }
-    let sampler = Sampler::new(model, &problem.q0, &problem.u0, &target.trials)?;
+    let sampler = Sampler::new(model, &problem.q0, &problem.u0, &target.trials)
+        .map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     let mut fail_samples = opts.fail_samples.clone();
     fail_samples.sort_unstable();
     fail_samples.dedup();

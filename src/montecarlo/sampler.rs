@@ -98,6 +98,15 @@ impl Sampler {
                     .map(|t| (value(t, c) - m).powi(2))
                     .sum::<f64>()
                     / (n - 1.0);
+                if !(mean.is_finite() && var.is_finite()) {
+                    return Err(format!(
+                        "the heel-strike {} of '{}' over the {} trials is not a finite number (mean {mean}, SD {}): a data value is out of range; check the data files (units, inDegrees)",
+                        if speed { "speed" } else { "angle" },
+                        coord.name,
+                        trials.len(),
+                        var.sqrt()
+                    ));
+                }
                 vars.push(Perturbed {
                     coordinate: c,
                     name: coord.name.clone(),
@@ -139,5 +148,33 @@ impl Sampler {
                 q[v.coordinate] += d;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: a data value of 1e308 gave an infinite SD, which run.json stored as
+    /// `"sd": null` and then could not read back. Now the sampler refuses it, naming the
+    /// coordinate.
+    #[test]
+    fn a_non_finite_sd_is_refused() {
+        let model = Model::load(crate::bundled::model()).unwrap();
+        let nq = model.nq();
+        let trial = |x: f64| Trial {
+            label: "t".into(),
+            heel_strike: 0.0,
+            values: vec![],
+            q0: vec![x; nq],
+            u0: vec![0.1; nq],
+        };
+        let trials = [trial(0.1), trial(1e308)];
+        let (q0, u0) = (vec![0.5e308; nq], vec![0.1; nq]);
+        let e = Sampler::new(&model, &q0, &u0, &trials).unwrap_err();
+        assert!(e.contains("not a finite number") && e.contains("angle of '"), "{e}");
+        let fine = [trial(0.1), trial(0.2)];
+        let s = Sampler::new(&model, &vec![0.15; nq], &u0, &fine).unwrap();
+        assert!(s.vars.iter().all(|v| v.sd.is_finite()));
     }
 }
