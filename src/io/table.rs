@@ -12,6 +12,11 @@ pub struct Table {
     pub columns: Vec<Vec<f64>>,
     /// `inDegrees` from an OpenSim header; None for CSV or when absent.
     pub in_degrees: Option<bool>,
+    /// What the reader accepted that a strict reader would not, one line each, naming the
+    /// file: a header row or column count (`nRows`/`datarows`, `nColumns`/`datacolumns`)
+    /// that disagrees with the data read (the lines are counted; the header's count is
+    /// ignored). Empty for a file that is as its header says.
+    pub notes: Vec<String>,
 }
 
 impl Table {
@@ -87,11 +92,20 @@ impl Table {
             ));
         }
         let mut columns = vec![Vec::new(); names.len()];
+        let last = lines.iter().rposition(|l| !l.trim().is_empty());
         for (i, line) in lines.iter().enumerate().skip(first + 1) {
             if line.trim().is_empty() {
                 continue;
             }
             let values = split(line);
+            if Some(i) == last && values.len() < names.len() {
+                return Err(format!(
+                    "{file}:{}: {} values, but {} columns are named, in the last row: the file is cut mid-row (a truncated copy?); restore the whole file, or delete the partial row",
+                    i + 1,
+                    values.len(),
+                    names.len()
+                ));
+            }
             if values.len() != names.len() {
                 return Err(format!(
                     "{file}:{}: {} values, but {} columns are named",
@@ -130,13 +144,45 @@ impl Table {
         if columns[0].len() < 2 {
             return Err(format!("{file}: fewer than two rows of data"));
         }
+        let rows = columns[0].len();
+        let (t0, t1) = (columns[0][0], columns[0][rows - 1]);
+        let mut notes = vec![];
+        for (keys, what, count) in [
+            (&["nrows", "datarows"][..], "data rows", rows),
+            (&["ncolumns", "datacolumns"][..], "columns", names.len()),
+        ] {
+            if let Some((key, n)) = header_count(header, keys) {
+                if n != count {
+                    notes.push(format!(
+                        "{file}: the header says {key} {n}, but the file holds {count} {what} ({t0}-{t1} s): read as the file is, the header's count ignored"
+                    ));
+                }
+            }
+        }
         Ok(Table {
             file: file.into(),
             names,
             columns,
             in_degrees,
+            notes,
         })
     }
+}
+
+/// The first header line `key=N` or `key N` (OpenSim's two spellings) with `key` one of
+/// `keys` (lower case; the match ignores case): the key as written and N.
+fn header_count<'a>(header: &[&'a str], keys: &[&str]) -> Option<(&'a str, usize)> {
+    header.iter().find_map(|l| {
+        let l = l.trim();
+        let (k, v) = l
+            .split_once('=')
+            .or_else(|| l.split_once(char::is_whitespace))?;
+        let k = k.trim();
+        if !keys.contains(&k.to_ascii_lowercase().as_str()) {
+            return None;
+        }
+        Some((k, v.trim().parse().ok()?))
+    })
 }
 
 /// Linear interpolation of `y(x)` at `t`, clamped to the ends; `x` strictly increasing.
@@ -171,6 +217,26 @@ mod tests {
     }
 
     #[test]
+    fn stale_header_counts_are_noted_not_refused() {
+        let t = Table::parse(
+            "g\ndatacolumns 2\ndatarows 3921\nrange 0.17 4.09\nendheader\ntime\ta\n0.5\t1\n0.6\t2\n",
+            "grf.mot",
+        )
+        .unwrap();
+        assert_eq!(t.rows(), 2);
+        assert_eq!(
+            t.notes,
+            ["grf.mot: the header says datarows 3921, but the file holds 2 data rows (0.5-0.6 s): read as the file is, the header's count ignored"]
+        );
+        let t = Table::parse(
+            "k\nnRows=2\nnColumns=2\nendheader\ntime\ta\n0\t1\n1\t2\n",
+            "ik.mot",
+        )
+        .unwrap();
+        assert!(t.notes.is_empty(), "{:?}", t.notes);
+    }
+
+    #[test]
     fn csv_is_read() {
         let t = Table::parse("time,knee\n0,1\n1,2\n", "x.csv").unwrap();
         assert_eq!(t.in_degrees, None);
@@ -196,7 +262,18 @@ mod tests {
             let e = Table::parse(text, "x.csv").unwrap_err().to_string();
             assert!(e.starts_with(expect), "{e}");
         }
+        let e = Table::parse(
+            "x\nendheader\ntime\ta\tb\n0\t1\t2\n1\t3\t4\n2\t5\n",
+            "x.mot",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.starts_with("x.mot:6: 2 values, but 3 columns are named, in the last row: the file is cut mid-row"),
+            "{e}"
+        );
         let t = Table::parse("time,a\n0,1\n1,2\n", "x.csv").unwrap();
+        assert!(t.notes.is_empty());
         assert!(t.column("knee").unwrap_err().contains("no column 'knee'"));
     }
 }
