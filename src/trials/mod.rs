@@ -5,6 +5,7 @@ pub mod target;
 
 pub use filter::{speed_filter_flag, speed_filter_text, SpeedFilter};
 pub use target::{
-    read_dataset, read_dataset_with, read_trials, read_trials_with, DatasetFile, Mapping, Target,
-    Trial, MEASURED, SAMPLES,
+    find_stances, import_trials, read_dataset, read_dataset_with, read_trials, read_trials_with,
+    DatasetFile, Import, Mapping, Pick, StanceRecord, Target, Trial, HEEL_STRIKE_N, MEASURED,
+    MIN_STANCE_S, SAMPLES,
 };

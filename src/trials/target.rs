@@ -102,33 +102,118 @@ pub struct Trial {
 /// that bounces, or noise around the threshold), s.
 pub const STANCE_GAP_S: f64 = 0.020;
 
+/// Shortest stance, s: a phase over [`HEEL_STRIKE_N`] that ends (falls below it for longer
+/// than [`STANCE_GAP_S`]) sooner than this after its onset is a blip, not a stance (real
+/// files zero the force below about 10 N, so noise just over the threshold shows up as
+/// short runs of samples, e.g. 10 samples just over 10 N in Hamner's subject10). Blips are
+/// left out of the stance count and noted. A phase still over the threshold at the file's
+/// first or last sample is a stance whatever its length (part of it is outside the file).
+pub const MIN_STANCE_S: f64 = 0.050;
+
+/// The stance-detection rule, as recorded in a data set's import notes.
+pub fn detection_rule() -> String {
+    format!(
+        "stance detection: heel strike at the first sample with vertical GRF above {HEEL_STRIKE_N} N after one at or below it (forces zeroed below the threshold, as real files are, are fine); dips below it shorter than {:.0} ms stay in their stance; a phase over it that ends sooner than {:.0} ms after onset is a blip, not a stance; a trial takes {:.0} ms from heel strike at {:.0} ms steps and needs GRF and kinematics over all of it (stances that do not have them are skipped)",
+        STANCE_GAP_S * 1e3,
+        MIN_STANCE_S * 1e3,
+        SAMPLES as f64 * SAMPLE_DT * 1e3,
+        SAMPLE_DT * 1e3
+    )
+}
+
+/// The end of the phase over the threshold that starts at sample `k`: the first later sample
+/// below it not followed by force again within [`STANCE_GAP_S`]; the last sample (and true)
+/// when the force never falls below it for good before the file ends.
+fn phase_end(time: &[f64], fz: &[f64], k: usize) -> (usize, bool) {
+    let mut e = k;
+    loop {
+        let Some(below) = (e..fz.len()).find(|&j| fz[j] < HEEL_STRIKE_N) else {
+            return (fz.len() - 1, true);
+        };
+        match (below..fz.len())
+            .take_while(|&j| time[j] - time[below] < STANCE_GAP_S)
+            .find(|&j| fz[j] > HEEL_STRIKE_N)
+        {
+            Some(again) => e = again,
+            None => return (below, false),
+        }
+    }
+}
+
 /// Stance phases of a vertical-force series: (onset index, end index). Onset is the first
 /// sample above the threshold after one at or below it; the end is the first later sample
 /// below it that is not followed by force again within [`STANCE_GAP_S`] (or the last sample).
+/// Every such phase, blips included; [`find_stances`] tells stances from blips.
 pub fn stance_phases(time: &[f64], fz: &[f64]) -> Vec<(usize, usize)> {
     let mut out = vec![];
     let mut k = 1;
     while k < fz.len() {
         if fz[k] > HEEL_STRIKE_N && fz[k - 1] <= HEEL_STRIKE_N {
-            let mut e = k;
-            loop {
-                let Some(below) = (e..fz.len()).find(|&j| fz[j] < HEEL_STRIKE_N) else {
-                    e = fz.len() - 1;
-                    break;
-                };
-                match (below..fz.len())
-                    .take_while(|&j| time[j] - time[below] < STANCE_GAP_S)
-                    .find(|&j| fz[j] > HEEL_STRIKE_N)
-                {
-                    Some(again) => e = again,
-                    None => {
-                        e = below;
-                        break;
-                    }
-                }
-            }
+            let (e, _) = phase_end(time, fz, k);
             out.push((k, e));
             k = e;
+            continue;
+        }
+        k += 1;
+    }
+    out
+}
+
+/// A stance phase found in a GRF file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stance {
+    /// Sample of heel strike (0 when the force is over the threshold at the first sample).
+    pub onset: usize,
+    /// Sample where the stance ends (the last sample when `cut`).
+    pub end: usize,
+    /// False when the force is already over the threshold at the file's first sample: the
+    /// heel strike is not in the file.
+    pub onset_in_file: bool,
+    /// True when the force is still over the threshold at the file's last sample.
+    pub cut: bool,
+}
+
+/// The stances and the blips (phases shorter than [`MIN_STANCE_S`], as (onset, end)) of a
+/// vertical-force series, in time order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Stances {
+    pub stances: Vec<Stance>,
+    pub blips: Vec<(usize, usize)>,
+}
+
+/// The stances of a vertical-force series: the phases of [`stance_phases`] that last
+/// [`MIN_STANCE_S`] or longer (or run into the file's end), after a stance already under
+/// way at the first sample (which [`stance_phases`] does not list).
+pub fn find_stances(time: &[f64], fz: &[f64]) -> Stances {
+    let mut out = Stances::default();
+    if fz.is_empty() {
+        return out;
+    }
+    let mut k = 1;
+    if fz[0] > HEEL_STRIKE_N {
+        let (end, cut) = phase_end(time, fz, 0);
+        out.stances.push(Stance {
+            onset: 0,
+            end,
+            onset_in_file: false,
+            cut,
+        });
+        k = end.max(1);
+    }
+    while k < fz.len() {
+        if fz[k] > HEEL_STRIKE_N && fz[k - 1] <= HEEL_STRIKE_N {
+            let (end, cut) = phase_end(time, fz, k);
+            if !cut && time[end] - time[k] < MIN_STANCE_S - 1e-9 {
+                out.blips.push((k, end));
+            } else {
+                out.stances.push(Stance {
+                    onset: k,
+                    end,
+                    onset_in_file: true,
+                    cut,
+                });
+            }
+            k = end;
             continue;
         }
         k += 1;
@@ -152,8 +237,106 @@ fn mapped<'a>(table: &'a Table, c: &Column, what: &str) -> Result<(usize, &'a [f
     Ok((k, &table.columns[k]))
 }
 
+/// Which of a GRF file's stances to use (a data set's `stances:` and `window_s:`); the
+/// default picks every stance.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Pick {
+    /// 1-based indices among the stances [`find_stances`] finds in the GRF file (blips not
+    /// counted; a stance under way at the first sample counts); None: all.
+    pub stances: Option<Vec<usize>>,
+    /// Only stances whose onset lies in [t0, t1], s in the file's time; None: any.
+    pub window_s: Option<[f64; 2]>,
+}
+
+impl Pick {
+    fn picks(&self, index: usize, onset: f64) -> bool {
+        self.stances.as_ref().is_none_or(|s| s.contains(&index))
+            && self
+                .window_s
+                .is_none_or(|[a, b]| onset >= a - 1e-9 && onset <= b + 1e-9)
+    }
+
+    /// "all", or what was asked for, for notes.
+    pub fn text(&self) -> String {
+        let mut parts = vec![];
+        if let Some(s) = &self.stances {
+            let s: Vec<String> = s.iter().map(|i| i.to_string()).collect();
+            parts.push(format!("stances: [{}]", s.join(", ")));
+        }
+        if let Some([a, b]) = self.window_s {
+            parts.push(format!("window_s: [{a}, {b}]"));
+        }
+        if parts.is_empty() {
+            "all".into()
+        } else {
+            parts.join(", ")
+        }
+    }
+}
+
+/// What became of one stance of a GRF file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StanceRecord {
+    /// The GRF file.
+    pub grf: String,
+    /// The mapping's `name` (and so the foot).
+    pub mapping: String,
+    /// 1-based among the stances found in the GRF file.
+    pub index: usize,
+    /// Heel strike and end, s (the first sample when the onset is not in the file; the
+    /// last when the stance is cut by the file's end).
+    pub onset: f64,
+    pub end: f64,
+    /// Chosen by the data set's `stances:`/`window_s:` (true when it gives neither).
+    pub picked: bool,
+    /// None: became a trial. Some: why it was skipped (picked stances only).
+    pub skipped: Option<String>,
+}
+
+/// The trials of one (kinematics, GRF) pair and what the import decided on the way.
+#[derive(Debug, Clone)]
+pub struct Import {
+    pub trials: Vec<Trial>,
+    /// Every stance found, in time order.
+    pub stances: Vec<StanceRecord>,
+    /// One line each, naming the file: the tables' header notes, the blips, the stances
+    /// used, not picked and skipped (with why).
+    pub notes: Vec<String>,
+}
+
+impl Import {
+    /// Why no stance became a trial, for an error message.
+    fn why_none(&self, grf: &str) -> String {
+        if self.stances.is_empty() {
+            let blips = self.notes.iter().filter(|n| n.contains("a blip")).count();
+            return format!(
+                "{grf}: no heel strike (vertical GRF never rises above {HEEL_STRIKE_N} N from below it{})",
+                if blips > 0 {
+                    format!(" for {:.0} ms or longer; {blips} blip(s)", MIN_STANCE_S * 1e3)
+                } else {
+                    String::new()
+                }
+            );
+        }
+        let each: Vec<String> = self
+            .stances
+            .iter()
+            .map(|s| {
+                format!(
+                    "#{} at {:.3} s: {}",
+                    s.index,
+                    s.onset,
+                    s.skipped.as_deref().unwrap_or("not picked")
+                )
+            })
+            .collect();
+        format!("{grf}: no usable stance: {}", each.join("; "))
+    }
+}
+
 /// Every complete stance phase of `grf` as a trial, with kinematics from `kin`; initial
-/// speeds from the kinematics as read (no filtering).
+/// speeds from the kinematics as read (no filtering). Stances that the data do not cover
+/// are skipped ([`import_trials`] says which and why); no usable stance is an error.
 pub fn read_trials(
     model: &Model,
     kin: &Table,
@@ -206,25 +389,123 @@ pub fn read_trials_with(
     mapping: &Mapping,
     speed_filter: Option<&SpeedFilter>,
 ) -> crate::Result<Vec<Trial>> {
-    trials_text(model, kin, grf, mapping, speed_filter).map_err(crate::Error::Input)
+    let import = import_text(model, kin, grf, mapping, speed_filter, &Pick::default(), "")
+        .map_err(crate::Error::Input)?;
+    if import.trials.is_empty() {
+        return Err(crate::Error::Input(import.why_none(&grf.file)));
+    }
+    Ok(import.trials)
 }
 
-fn trials_text(
+/// The stances of `grf` that `pick` chooses, as trials with kinematics from `kin`, and
+/// what became of every stance. A stance is skipped (with a note, not an error) when its
+/// onset is not in the GRF file, it lasts (or the GRF file holds) less than the 200 ms a
+/// trial takes, or the kinematics do not span heel strike to 200 ms after it. Errors: a
+/// mapped column that is missing, a picked index beyond the stances found; an import with
+/// no trial is not an error here (a data set may pool it with others).
+pub fn import_trials(
     model: &Model,
     kin: &Table,
     grf: &Table,
     mapping: &Mapping,
     speed_filter: Option<&SpeedFilter>,
-) -> Result<Vec<Trial>, String> {
+    pick: &Pick,
+) -> crate::Result<Import> {
+    import_text(model, kin, grf, mapping, speed_filter, pick, "").map_err(crate::Error::Input)
+}
+
+/// Why a stance cannot be a trial, if it cannot.
+fn skip_reason(kin: &Table, grf: &Table, s: &Stance) -> Option<String> {
+    let t = grf.time();
+    let hs = t[s.onset];
+    let need = SAMPLES as f64 * SAMPLE_DT;
+    let duration = t[s.end] - hs;
+    if !s.onset_in_file {
+        return Some(format!(
+            "vertical GRF is already over {HEEL_STRIKE_N} N at the file's first sample ({hs:.3} s): heel strike is not in the file"
+        ));
+    }
+    if duration < need - 1e-9 {
+        return Some(if s.cut {
+            format!(
+                "the file ends {:.0} ms after heel strike, during the stance; the fit needs {:.0} ms of stance",
+                duration * 1e3,
+                need * 1e3
+            )
+        } else {
+            format!(
+                "the stance at t = {hs:.3} s lasts {:.0} ms; the fit needs {:.0} ms of stance",
+                duration * 1e3,
+                need * 1e3
+            )
+        });
+    }
+    let (t0, t1) = (kin.time()[0], kin.time()[kin.rows() - 1]);
+    if hs < t0 - 1e-9 || hs + need > t1 + 1e-9 {
+        let why = if hs < t0 - 1e-9 {
+            format!(
+                "heel strike {:.1} ms before the first kinematics frame",
+                (t0 - hs) * 1e3
+            )
+        } else {
+            format!(
+                "the kinematics end {:.1} ms after heel strike",
+                (t1 - hs) * 1e3
+            )
+        };
+        return Some(format!(
+            "{}: kinematics span {t0:.3}-{t1:.3} s does not cover the stance at {hs:.3} s (+{:.0} ms): {why}",
+            kin.file,
+            need * 1e3
+        ));
+    }
+    None
+}
+
+/// `context` prefixes the message of a picked stance that the file does not have (the
+/// data set's item that picked it, "" for none).
+fn import_text(
+    model: &Model,
+    kin: &Table,
+    grf: &Table,
+    mapping: &Mapping,
+    speed_filter: Option<&SpeedFilter>,
+    pick: &Pick,
+    context: &str,
+) -> Result<Import, String> {
     let axis = |a: &str| mapping.grf.get(a).expect("checked on read");
     let (_, fz_raw) = mapped(grf, axis("z"), "grf z")?;
     let fz: Vec<f64> = fz_raw.iter().map(|v| v * axis("z").sign).collect();
-    let phases = stance_phases(grf.time(), &fz);
-    if phases.is_empty() {
-        return Err(format!(
-            "{}: no heel strike (vertical GRF never rises above {HEEL_STRIKE_N} N from below it)",
-            grf.file
+    let found = find_stances(grf.time(), &fz);
+    let gt = grf.time();
+    let mut notes: Vec<String> = kin.notes.iter().chain(&grf.notes).cloned().collect();
+    for &(a, b) in &found.blips {
+        let peak = fz[a..b].iter().cloned().fold(f64::MIN, f64::max);
+        notes.push(format!(
+            "{}: {:.3} s: {} sample(s) over {HEEL_STRIKE_N} N ({:.0} ms, peak {peak:.2} N): a blip shorter than {:.0} ms, not a stance",
+            grf.file,
+            gt[a],
+            b - a,
+            (gt[b] - gt[a]) * 1e3,
+            MIN_STANCE_S * 1e3
         ));
+    }
+    if let Some(picked) = &pick.stances {
+        if let Some(&bad) = picked.iter().find(|&&i| i == 0 || i > found.stances.len()) {
+            let onsets: Vec<String> = found
+                .stances
+                .iter()
+                .enumerate()
+                .map(|(i, s)| format!("#{} at {:.3} s", i + 1, gt[s.onset]))
+                .collect();
+            return Err(format!(
+                "{context}{}: stances: {bad} is not a stance of the file: it has {} (1-based, in time order{}{})",
+                grf.file,
+                found.stances.len(),
+                if onsets.is_empty() { "" } else { ": " },
+                onsets.join(", ")
+            ));
+        }
     }
     let mut coords = vec![];
     for (name, c) in &mapping.coordinates {
@@ -249,20 +530,28 @@ fn trials_text(
     let speed_cols = speed_columns(kin, &coords, speed_filter)?;
     let forward = model.coordinate_index("pelvis_ty");
     let mut trials = vec![];
-    for (onset, end) in phases {
-        let hs = grf.time()[onset];
-        let duration = grf.time()[end] - hs;
-        if duration < SAMPLES as f64 * SAMPLE_DT - 1e-9 {
-            return Err(format!(
-                "{}: the stance at t = {hs:.3} s lasts {:.0} ms; the fit needs 200 ms of stance",
-                grf.file,
-                duration * 1e3
-            ));
+    let mut records = vec![];
+    for (n, s) in found.stances.iter().enumerate() {
+        let hs = gt[s.onset];
+        let picked = pick.picks(n + 1, hs);
+        let skipped = if picked {
+            skip_reason(kin, grf, s)
+        } else {
+            None
+        };
+        records.push(StanceRecord {
+            grf: grf.file.clone(),
+            mapping: mapping.name.clone(),
+            index: n + 1,
+            onset: hs,
+            end: gt[s.end],
+            picked,
+            skipped: skipped.clone(),
+        });
+        if !picked || skipped.is_some() {
+            continue;
         }
-        let (t0, t1) = (kin.time()[0], kin.time()[kin.rows() - 1]);
-        if hs < t0 - 1e-9 || hs + 0.2 > t1 + 1e-9 {
-            return Err(format!("{}: kinematics span {t0:.3}-{t1:.3} s does not cover the stance at {hs:.3} s (+200 ms)", kin.file));
-        }
+        let t0 = kin.time()[0];
         let mut values = vec![vec![f64::NAN; SAMPLES]; MEASURED.len()];
         for (j, &(k, sign)) in grf_cols.iter().enumerate() {
             for (s, v) in values[j].iter_mut().enumerate() {
@@ -304,7 +593,50 @@ fn trials_text(
             u0,
         });
     }
-    Ok(trials)
+    let list = |f: &dyn Fn(&StanceRecord) -> bool| -> String {
+        let v: Vec<String> = records
+            .iter()
+            .filter(|r| f(r))
+            .map(|r| format!("#{} at {:.3} s", r.index, r.onset))
+            .collect();
+        v.join(", ")
+    };
+    let mut summary = format!(
+        "{} with {} (mapping '{}', {} foot; picked: {}): {} stance(s) found",
+        grf.file,
+        kin.file,
+        mapping.name,
+        mapping.foot,
+        pick.text(),
+        records.len()
+    );
+    for (what, f) in [
+        (
+            "used",
+            &(|r: &StanceRecord| r.picked && r.skipped.is_none()) as &dyn Fn(&StanceRecord) -> bool,
+        ),
+        ("skipped", &|r: &StanceRecord| r.skipped.is_some()),
+        ("not picked", &|r: &StanceRecord| !r.picked),
+    ] {
+        let l = list(f);
+        if !l.is_empty() {
+            summary.push_str(&format!("; {what} {l}"));
+        }
+    }
+    notes.push(summary);
+    for r in &records {
+        if let Some(why) = &r.skipped {
+            notes.push(format!(
+                "{}: stance #{} at {:.3} s skipped: {why}",
+                r.grf, r.index, r.onset
+            ));
+        }
+    }
+    Ok(Import {
+        trials,
+        stances: records,
+        notes,
+    })
 }
 
 /// Ensemble mean and between-trial SD of the measured variables.
@@ -420,6 +752,17 @@ pub struct DatasetFile {
     /// `lock` as model coordinate indices, ascending (set by [`read_dataset_with`]).
     #[serde(skip)]
     pub locked: Vec<usize>,
+    /// What the import decided, one line each (set by [`read_dataset_with`]): the stance
+    /// detection rule (threshold, minimum duration), the tables' header notes, per file pair
+    /// its mapping, what it picked and which stances were used, not picked or skipped, and
+    /// why each skipped one was; for a run to print and record (`fit.json`
+    /// `import_notes`).
+    #[serde(skip)]
+    pub import_notes: Vec<String>,
+    /// Every stance found, file pair by file pair, with what became of it (set by
+    /// [`read_dataset_with`]).
+    #[serde(skip)]
+    pub stances: Vec<StanceRecord>,
 }
 
 impl DatasetFile {
@@ -461,14 +804,61 @@ fn resolve_locks(model: &Model, names: &[String], file: &str) -> Result<Vec<usiz
     Ok(locked)
 }
 
+/// One (kinematics, GRF) file pair of a data set, paths relative to the data-set file.
+///
+/// Optional, per pair: `mapping` (a mapping file in place of the data set's, e.g. the
+/// mirrored `../mappings/opensim_left.yaml`, so that one data set pools both feet of a
+/// GRF file or several subjects' files), `stances: [1, 3]` (1-based indices among the
+/// stances found in the GRF file, in time order; blips are not counted, a stance under way
+/// at the first sample is) and `window_s: [t0, t1]` (only stances whose heel strike lies in
+/// it, s in the files' time). With both, a stance must be in both. Without them every
+/// stance the data cover is a trial, as before.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrialFiles {
     pub kinematics: String,
     pub grf: String,
+    #[serde(default)]
+    pub mapping: Option<String>,
+    #[serde(default)]
+    pub stances: Option<Vec<usize>>,
+    #[serde(default)]
+    pub window_s: Option<[f64; 2]>,
 }
 
-/// Reads a data set: every stance of every file pair becomes a trial.
+impl TrialFiles {
+    /// The pair's `stances`/`window_s`, checked; `item` names it for messages.
+    fn pick(&self, item: &str) -> Result<Pick, String> {
+        if let Some(s) = &self.stances {
+            if s.is_empty() {
+                return Err(format!(
+                    "{item}: stances: [] picks nothing; leave it out to take every stance"
+                ));
+            }
+            if s.contains(&0) {
+                return Err(format!(
+                    "{item}: stances: 0: stances are numbered from 1 (in time order)"
+                ));
+            }
+        }
+        if let Some([a, b]) = self.window_s {
+            if !(a.is_finite() && b.is_finite() && a < b) {
+                return Err(format!(
+                    "{item}: window_s: [{a}, {b}] must be two finite times, s, the first below the second"
+                ));
+            }
+        }
+        Ok(Pick {
+            stances: self.stances.clone(),
+            window_s: self.window_s,
+        })
+    }
+}
+
+/// Reads a data set: every stance of every file pair that the pair picks (all when it
+/// picks none) and that the data cover becomes a trial. The returned file's
+/// `import_notes` and `stances` say what the import decided; no usable stance at all is an
+/// error.
 pub fn read_dataset(
     model: &Model,
     path: &Path,
@@ -509,19 +899,67 @@ fn dataset_text(
         .iter()
         .map(|&k| model.coordinates[k].name.clone())
         .collect();
+    if ds.trials.is_empty() {
+        return Err(format!(
+            "{file}: trials: [] lists no (kinematics, GRF) file pair"
+        ));
+    }
     let dir = path.parent().unwrap_or(Path::new("."));
     let mapping = Mapping::read(&dir.join(&ds.mapping))?;
+    let mut own: BTreeMap<String, Mapping> = BTreeMap::new();
     let mut trials = vec![];
-    for pair in &ds.trials {
+    let mut notes = vec![detection_rule()];
+    let mut stances = vec![];
+    let mut none = vec![];
+    for (n, pair) in ds.trials.iter().enumerate() {
+        let item = format!("{file}: trials item {} (grf {})", n + 1, pair.grf);
+        let pick = pair.pick(&item)?;
+        let m = match &pair.mapping {
+            None => &mapping,
+            Some(p) => {
+                if !own.contains_key(p) {
+                    let read =
+                        Mapping::read(&dir.join(p)).map_err(|e| format!("{item}: mapping: {e}"))?;
+                    own.insert(p.clone(), read);
+                }
+                &own[p]
+            }
+        };
         let kin = Table::read(&dir.join(&pair.kinematics))?;
         let grf = Table::read(&dir.join(&pair.grf))?;
-        trials.extend(read_trials_with(
+        let mut import = import_text(
             model,
             &kin,
             &grf,
-            &mapping,
+            m,
             filter.as_ref(),
-        )?);
+            &pick,
+            &format!("{item}: "),
+        )?;
+        if pair.mapping.is_some() {
+            for t in &mut import.trials {
+                t.label = format!("{} ({})", t.label, m.name);
+            }
+        }
+        if import.trials.is_empty() {
+            none.push(import.why_none(&grf.file));
+        }
+        // A file read by two pairs (one per foot) says its header notes once.
+        for n in import.notes.drain(..) {
+            if !notes.contains(&n) {
+                notes.push(n);
+            }
+        }
+        stances.append(&mut import.stances);
+        trials.append(&mut import.trials);
     }
+    if trials.is_empty() {
+        return Err(format!(
+            "{file}: no usable stance in any file pair: {}",
+            none.join(" | ")
+        ));
+    }
+    ds.import_notes = notes;
+    ds.stances = stances;
     Ok((ds, mapping, trials))
 }
