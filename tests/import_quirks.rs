@@ -675,6 +675,75 @@ fn hamner() -> Option<PathBuf> {
 }
 
 #[test]
+fn the_four_real_subjects_import_with_at_least_two_right_stances() {
+    let Some(_) = hamner() else { return };
+    let m = model();
+    let data = root().join("data/hamner2013");
+    // (data set, right-foot stances used, right stances skipped, left-foot stances used)
+    for (file, right, skipped, left) in [
+        ("dataset_both_feet.yaml", 3, 0, 3),
+        ("subject04_both_feet.yaml", 2, 1, 3),
+        ("subject08_both_feet.yaml", 2, 1, 3),
+        ("subject10_both_feet.yaml", 3, 1, 4),
+    ] {
+        let (ds, _, trials) = read_dataset(&m, &data.join(file)).unwrap();
+        let notes = ds.import_notes.join("\n");
+        let is_left = |r: &&stance::trials::StanceRecord| r.mapping.contains("left");
+        let used = |l: bool| {
+            ds.stances
+                .iter()
+                .filter(|r| is_left(r) == l && r.picked && r.skipped.is_none())
+                .count()
+        };
+        assert_eq!(used(false), right, "{file}: right\n{notes}");
+        assert_eq!(used(true), left, "{file}: left\n{notes}");
+        let right_skipped = ds
+            .stances
+            .iter()
+            .filter(|r| !is_left(r) && r.skipped.is_some())
+            .count();
+        assert_eq!(right_skipped, skipped, "{file}\n{notes}");
+        assert_eq!(trials.len(), right + left);
+        stance::trials::Target::new(trials).unwrap();
+    }
+    // subject08's full-rate grf.mot (stale datarows 5151) is accepted; its first stance
+    // starts 7 ms before the first IK frame and is skipped with a note.
+    let (ds, _, _) = read_dataset(&m, &data.join("subject08_both_feet.yaml")).unwrap();
+    let notes = &ds.import_notes;
+    let stale = notes
+        .iter()
+        .filter(|n| n.contains("subject08/grf.mot: the header says datarows 5151"))
+        .count();
+    assert_eq!(
+        stale, 1,
+        "noted once though two pairs read the file: {notes:#?}"
+    );
+    assert!(
+        has(
+            notes,
+            &[
+                "subject08/grf.mot: stance #1 at 0.383 s skipped",
+                "7.0 ms before the first kinematics frame"
+            ]
+        ),
+        "{notes:#?}"
+    );
+    // subject10's blip is noted, not a stance.
+    let (ds, _, _) = read_dataset(&m, &data.join("subject10_both_feet.yaml")).unwrap();
+    assert!(
+        has(
+            &ds.import_notes,
+            &[
+                "subject10/grf.mot: 3.798 s: 10 sample(s) over 10 N",
+                "a blip"
+            ]
+        ),
+        "{:#?}",
+        ds.import_notes
+    );
+}
+
+#[test]
 fn the_documented_hamner_data_set_keeps_its_three_trials() {
     let Some(_) = hamner() else { return };
     let m = model();

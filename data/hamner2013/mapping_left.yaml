@@ -1,0 +1,25 @@
+# OpenSim LEFT-foot mapping for the Hamner & Delp (2013) treadmill run at 5 m/s: the left
+# support foot mirrored onto the model's right leg, as ../mappings/opensim_left.yaml (the
+# medio-lateral axis flips: model x = -OpenSim Z, so pelvis list and rotation flip; OpenSim's
+# left hip adduction and rotation are already anatomical), with the belt speed added to the
+# forward pelvis speed as in mapping.yaml.
+name: opensim_left_treadmill_5ms
+foot: left
+coordinates:            # model coordinate: {column, sign}; angles follow the file's inDegrees
+  pelvis_tx: {column: pelvis_tz, sign: -1}
+  pelvis_ty: {column: pelvis_tx, sign: 1}
+  pelvis_tz: {column: pelvis_ty, sign: 1}
+  pelvis_somersault: {column: pelvis_tilt, sign: 1}
+  pelvis_tilt: {column: pelvis_list, sign: -1}
+  pelvis_twist: {column: pelvis_rotation, sign: -1}
+  hip_flexion: {column: hip_flexion_l, sign: 1}
+  hip_adduction: {column: hip_adduction_l, sign: 1}
+  hip_internal_rotation: {column: hip_rotation_l, sign: 1}
+  knee_extension: {column: knee_angle_l, sign: 1}
+  ankle_dorsiflexion: {column: ankle_angle_l, sign: 1}
+  subtalar_inversion: {column: subtalar_angle_l, sign: 1}
+grf:                    # model axis: {column, sign}, N, force of the ground on the foot
+  x: {column: L_ground_force_vz, sign: -1}
+  y: {column: L_ground_force_vx, sign: 1}
+  z: {column: L_ground_force_vy, sign: 1}
+forward_speed: 5.0   # m/s, treadmill belt (run500)
