@@ -8,6 +8,9 @@
 
 use stance::io::Table;
 use stance::trials::{read_dataset, read_trials, Mapping, MIN_STANCE_S};
+
+// The 40 ms blip of the blip test is under the minimum stance duration.
+const _: () = assert!(MIN_STANCE_S > 0.041);
 use stance_model::Model;
 use std::path::{Path, PathBuf};
 
@@ -536,10 +539,6 @@ fn zeroed_sub_threshold_grf_with_a_blip_shorter_than_the_minimum_is_not_a_stance
     let found = stance::trials::find_stances(grf.time(), fzs);
     assert_eq!(found.stances.len(), 2, "{found:?}");
     assert_eq!(found.blips.len(), 2, "{found:?}");
-    assert!(
-        MIN_STANCE_S >= 0.040 + 1e-3,
-        "the 40 ms blip is under the minimum"
-    );
     let ds = dataset(
         &dir,
         &["{kinematics: ik.mot, grf: grf.mot, stances: [2]}".into()],
@@ -761,4 +760,68 @@ fn the_documented_hamner_data_set_keeps_its_three_trials() {
         "{:#?}",
         ds.import_notes
     );
+}
+
+/// Collects the notes a run prints.
+#[derive(Default)]
+struct Collect(std::sync::Mutex<Vec<String>>);
+
+impl stance::monitor::Monitor for Collect {
+    fn note(&self, line: &str) {
+        self.0.lock().unwrap().push(line.to_string());
+    }
+}
+
+#[test]
+fn a_fit_prints_and_records_the_import_notes() {
+    let dir = temp("fit");
+    let syn = root().join("data/synthetic_sidestep");
+    let items: Vec<String> = (1..=3)
+        .map(|i| {
+            format!(
+                "{{kinematics: {0}/trial0{i}_ik.mot, grf: {0}/trial0{i}_grf.mot, stances: [1], window_s: [0.0, 1.0]}}",
+                syn.display()
+            )
+        })
+        .collect();
+    let ds = dataset(&dir, &items);
+    let opts = stance::fit::FitOptions {
+        method: "cmaes".into(),
+        max_evaluations: 16,
+        checkpoint_every: 1000,
+        ..stance::fit::FitOptions::new(root().join("model/mclean2003.yaml"), ds, dir.join("fit"))
+    };
+    let monitor = Collect::default();
+    let fit_json = stance::fit::run(&opts, &monitor).unwrap();
+    let printed = monitor.0.lock().unwrap().clone();
+    assert!(
+        has(
+            &printed,
+            &["  import: stance detection", "above 10 N", "50 ms"]
+        ),
+        "{printed:#?}"
+    );
+    assert!(
+        has(
+            &printed,
+            &[
+                "  import: ",
+                "trial02_grf.mot",
+                "picked: stances: [1], window_s: [0, 1]",
+                "used #1"
+            ]
+        ),
+        "{printed:#?}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fit_json).unwrap()).unwrap();
+    let notes: Vec<String> = v["import_notes"]
+        .as_array()
+        .expect("fit.json has import_notes")
+        .iter()
+        .map(|n| n.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(notes.len(), 4, "{notes:#?}");
+    assert!(notes[0].starts_with("stance detection"), "{notes:#?}");
+    let _ = std::fs::remove_dir_all(dir);
 }

@@ -282,6 +282,9 @@ fn fit_with<D: Dynamics>(
         speed_filter_text(dataset.speed_filter_hz),
         dataset.locked_text()
     ));
+    for n in &dataset.import_notes {
+        monitor.note(&format!("  import: {n}"));
+    }
     let start = Instant::now();
     let done_before = optimizer.evaluations();
     monitor.start(opts.max_evaluations, 0, "sims");
@@ -325,6 +328,7 @@ fn write_results<D: Dynamics>(
         "dataset_description": description,
         "speed_filter_hz": dataset.speed_filter_hz,
         "locked_coordinates": dataset.lock,
+        "import_notes": dataset.import_notes,
         "model": opts.model.display().to_string(),
         "cost_J": outcome.best_f,
         "validity_limit": limit,
