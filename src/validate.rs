@@ -414,6 +414,9 @@ fn validate_with<D: Dynamics>(
 ) -> Result<PathBuf, String> {
     let filter = speed_filter_flag(speed_filter_hz)?;
     let (ds, _, trials) = read_dataset_with(model, dataset, filter)?;
+    for n in &ds.import_notes {
+        monitor.note(&format!("  import: {n}"));
+    }
     if let Some(note) = fit_speed_filter_note(fit_json, ds.speed_filter_hz) {
         monitor.note(&note);
     }

@@ -154,6 +154,12 @@ fn fit_with_no_budget_is_refused() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--max-evaluations 0"), "{err}");
     assert!(!out.join("fit.json").exists());
+    // A budget below one CMA-ES generation ran no simulation and wrote a fit of J = inf.
+    let o = fit_with(&out, &["--max-evaluations", "5", "--method", "cmaes"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("smaller than one batch"), "{err}");
+    assert!(!out.join("fit.json").exists());
     let _ = std::fs::remove_dir_all(out);
 }
 

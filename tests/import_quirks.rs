@@ -787,7 +787,7 @@ fn a_fit_prints_and_records_the_import_notes() {
     let ds = dataset(&dir, &items);
     let opts = stance::fit::FitOptions {
         method: "cmaes".into(),
-        max_evaluations: 16,
+        max_evaluations: 40,
         checkpoint_every: 1000,
         ..stance::fit::FitOptions::new(root().join("model/mclean2003.yaml"), ds, dir.join("fit"))
     };

@@ -311,6 +311,12 @@ fn fit_with<D: Dynamics>(
     })?;
     monitor.finish();
     let seconds = start.elapsed().as_secs_f64();
+    if outcome.evaluations == 0 {
+        return Err(format!(
+            "--max-evaluations {} is smaller than one batch of {} (its first generation or move): give a larger budget",
+            opts.max_evaluations, opts.method
+        ));
+    }
     if outcome.best_f >= FAILED_COST {
         return Err(every_simulation_failed(&problem, &outcome.best_x, outcome.evaluations));
     }

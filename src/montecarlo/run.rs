@@ -145,6 +145,9 @@ fn run_with<D: Dynamics>(
     }
     let filter = speed_filter_flag(opts.speed_filter_hz)?;
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
+    for n in &dataset.import_notes {
+        monitor.note(&format!("  import: {n}"));
+    }
     let target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
     let scenario = &problem.scenario;
