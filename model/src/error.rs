@@ -20,6 +20,15 @@ pub enum ErrorKind {
     InvalidValue,
     MultipleParents,
     Unsupported,
+    /// The model has no segments.
+    NoSegments,
+    /// A number outside the physical range of its kind (see `stance_model::limits`), or
+    /// beyond the range of a double.
+    OutOfRange,
+    /// The file is larger than `guard::MAX_FILE_BYTES`.
+    TooLarge,
+    /// The text nests deeper than `guard::MAX_NESTING`.
+    TooDeep,
 }
 
 #[derive(Debug, Clone)]

@@ -7,6 +7,8 @@
 //! its parent and, in the neutral posture, x to the subject's right, y anterior, z up.
 
 pub mod error;
+pub mod guard;
+pub mod limits;
 pub mod scale;
 pub mod spec;
 pub mod urdf;
@@ -200,6 +202,9 @@ impl Model {
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Model, ModelError> {
         let path = path.as_ref();
         let shown = path.display().to_string();
+        if let Ok(meta) = std::fs::metadata(path) {
+            guard::check_size(usize::try_from(meta.len()).unwrap_or(usize::MAX), &shown)?;
+        }
         let text = std::fs::read_to_string(path).map_err(|e| ModelError {
             kind: ErrorKind::Io,
             file: shown.clone(),
@@ -213,13 +218,19 @@ impl Model {
 
     /// Parses and validates model text; `file` names it in errors.
     pub fn from_yaml(text: &str, file: &str) -> Result<Model, ModelError> {
-        let parsed: ModelFile = serde_yaml::from_str(text).map_err(|e| ModelError {
-            kind: ErrorKind::Syntax,
-            file: file.into(),
-            line: e.location().map(|l| l.line()),
-            item: String::new(),
-            message: e.to_string(),
-            hint: "see model/mclean2003.yaml for the format".into(),
+        guard::check_text(text, file)?;
+        let parsed: ModelFile = serde_yaml::from_str(text).map_err(|e| {
+            guard::refine_syntax_error(
+                text,
+                ModelError {
+                    kind: ErrorKind::Syntax,
+                    file: file.into(),
+                    line: e.location().map(|l| l.line()),
+                    item: String::new(),
+                    message: e.to_string(),
+                    hint: "see model/mclean2003.yaml for the format".into(),
+                },
+            )
         })?;
         Compiler {
             text,
@@ -409,6 +420,50 @@ impl Compiler<'_> {
         ))
     }
 
+    /// Refuses values of `what` outside their physical range (see [`limits`]).
+    #[allow(clippy::too_many_arguments)]
+    fn bounded(
+        &self,
+        section: &str,
+        name: &str,
+        what: &str,
+        values: &[f64],
+        lower: Lower,
+        max: f64,
+        unit: &str,
+    ) -> Result<(), ModelError> {
+        check_range(what, values, lower, max, unit).map_err(|(kind, message)| {
+            self.err(
+                kind,
+                section,
+                name,
+                message,
+                "see the physical ranges in model/src/limits.rs",
+            )
+        })
+    }
+
+    /// The line on which a top-level key (`gravity:`, `segments:`, ...) opens.
+    fn top_line(&self, key: &str) -> Option<usize> {
+        let prefix = format!("{key}:");
+        self.text
+            .lines()
+            .position(|l| l.starts_with(&prefix))
+            .map(|l| l + 1)
+    }
+
+    /// A located error on a top-level key.
+    fn top_err(&self, kind: ErrorKind, key: &str, message: String, hint: &str) -> ModelError {
+        ModelError {
+            kind,
+            file: self.file.into(),
+            line: self.top_line(key),
+            item: key.into(),
+            message,
+            hint: hint.into(),
+        }
+    }
+
     fn compile(&self) -> Result<Model, ModelError> {
         let spec = self.spec;
         if !spec.gravity.iter().all(|g| g.is_finite()) {
@@ -424,6 +479,50 @@ impl Compiler<'_> {
                 message: "gravity is not finite".into(),
                 hint: "write e.g. [0, 0, -9.81]".into(),
             });
+        }
+        check_range(
+            "gravity",
+            &spec.gravity,
+            Lower::Symmetric,
+            limits::GRAVITY,
+            "m/s^2",
+        )
+        .map_err(|(kind, message)| {
+            self.top_err(kind, "gravity", message, "write e.g. [0, 0, -9.81]")
+        })?;
+        if spec.segments.is_empty() {
+            return Err(self.top_err(
+                ErrorKind::NoSegments,
+                "segments",
+                "the model has no segments".into(),
+                "list at least one segment, with a joint that connects it to ground",
+            ));
+        }
+        if let Some(subject) = spec.subject {
+            check_range(
+                "subject mass",
+                &[subject.mass_kg],
+                Lower::Positive,
+                limits::SUBJECT_MASS_KG,
+                "kg",
+            )
+            .and_then(|()| {
+                check_range(
+                    "subject height",
+                    &[subject.height_m],
+                    Lower::Positive,
+                    limits::SUBJECT_HEIGHT_M,
+                    "m",
+                )
+            })
+            .map_err(|(kind, message)| {
+                self.top_err(
+                    kind,
+                    "subject",
+                    message,
+                    "give the body mass in kg and height in m of the subject the model describes",
+                )
+            })?;
         }
         let mut names: HashMap<&str, &str> = HashMap::new();
         for s in &spec.segments {
@@ -475,7 +574,43 @@ impl Compiler<'_> {
         self.add_muscles(&mut m, &coordinate_names)?;
         self.add_contacts(&mut m)?;
         self.add_frames(&mut m)?;
+        self.check_moved_mass(&m)?;
         Ok(m)
+    }
+
+    /// Every joint with coordinates moves some mass (its child and what the child
+    /// carries), else those coordinates have no inertia and the mass matrix is singular.
+    fn check_moved_mass(&self, m: &Model) -> Result<(), ModelError> {
+        let mut carried: Vec<f64> = m.segments.iter().map(|s| s.mass).collect();
+        for i in (0..m.segments.len()).rev() {
+            if let Some(p) = m.segments[i].parent {
+                carried[p] += carried[i];
+            }
+        }
+        // Deepest first: the segment to report is the one that lacks the mass.
+        for (i, s) in m.segments.iter().enumerate().rev() {
+            let j = &m.joints[i];
+            if !j.coordinates.is_empty() && carried[i] <= 0.0 {
+                let coords: Vec<&str> = j
+                    .coordinates
+                    .iter()
+                    .map(|&k| m.coordinates[k].name.as_str())
+                    .collect();
+                return Err(self.err(
+                    ErrorKind::InvalidValue,
+                    "segments",
+                    &s.name,
+                    format!(
+                        "this segment and all it carries are massless, so the coordinates of \
+                         joint '{}' ({}) would move no mass (a singular mass matrix)",
+                        j.name,
+                        coords.join(", ")
+                    ),
+                    "give the segment (or a segment it carries) a mass and inertia, or make its joint fixed",
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn check_segment(&self, s: &SegmentSpec) -> Result<(), ModelError> {
@@ -497,6 +632,42 @@ impl Compiler<'_> {
                 "masses are in kg and must be >= 0",
             ));
         }
+        self.bounded(
+            "segments",
+            &s.name,
+            "mass",
+            &[s.mass],
+            Lower::NonNegative,
+            limits::MASS_KG,
+            "kg",
+        )?;
+        self.bounded(
+            "segments",
+            &s.name,
+            "COM coordinate",
+            &s.com,
+            Lower::Symmetric,
+            limits::LENGTH_M,
+            "m",
+        )?;
+        self.bounded(
+            "segments",
+            &s.name,
+            "length",
+            &[s.length],
+            Lower::NonNegative,
+            limits::LENGTH_M,
+            "m",
+        )?;
+        self.bounded(
+            "segments",
+            &s.name,
+            "inertia entry",
+            &[i.xx, i.yy, i.zz, i.xy, i.xz, i.yz],
+            Lower::Symmetric,
+            limits::INERTIA_KG_M2,
+            "kg m^2",
+        )?;
         let all_zero = [i.xx, i.yy, i.zz, i.xy, i.xz, i.yz]
             .iter()
             .all(|&v| v == 0.0);
@@ -640,6 +811,15 @@ impl Compiler<'_> {
         }
         for (k, (name, kind, axis, positive)) in axes.iter().enumerate() {
             self.finite(section, item, &format!("axis of '{name}'"), axis)?;
+            self.bounded(
+                section,
+                item,
+                &format!("axis component of '{name}'"),
+                axis,
+                Lower::Symmetric,
+                limits::AXIS,
+                "",
+            )?;
             let a = v3(*axis);
             if a.norm() < 1e-12 {
                 return Err(self.err(
@@ -720,6 +900,24 @@ impl Compiler<'_> {
                 j.orientation_deg[1],
                 j.orientation_deg[2],
             ],
+        )?;
+        self.bounded(
+            "joints",
+            &j.name,
+            "origin coordinate",
+            &j.origin,
+            Lower::Symmetric,
+            limits::LENGTH_M,
+            "m",
+        )?;
+        self.bounded(
+            "joints",
+            &j.name,
+            "orientation angle",
+            &j.orientation_deg,
+            Lower::Symmetric,
+            limits::ANGLE_DEG,
+            "deg",
         )?;
         let parent = if j.parent == GROUND {
             None
@@ -810,6 +1008,24 @@ impl Compiler<'_> {
                 "mass must be > 0 and stiffness and damping >= 0".into(),
                 "mass in kg, stiffness in N/m, damping in N s/m",
             ));
+        }
+        for (what, values, max, unit) in [
+            ("mass", &[w.mass][..], limits::MASS_KG, "kg"),
+            (
+                "rest position coordinate",
+                &w.position[..],
+                limits::LENGTH_M,
+                "m",
+            ),
+            ("stiffness", &w.stiffness[..], limits::STIFFNESS, "N/m"),
+            ("damping", &w.damping[..], limits::DAMPING, "N s/m"),
+        ] {
+            let lower = if what == "rest position coordinate" {
+                Lower::Symmetric
+            } else {
+                Lower::NonNegative
+            };
+            self.bounded("wobbling_masses", &w.name, what, values, lower, max, unit)?;
         }
         let axes: Vec<_> = ["x", "y", "z"]
             .iter()
@@ -906,6 +1122,34 @@ impl Compiler<'_> {
                     "see Table 2 of the spec for typical values",
                 ));
             }
+            for (what, v, lower, max, unit) in [
+                ("fmax", mu.fmax, Lower::Positive, limits::FORCE_N, "N"),
+                (
+                    "lce_opt",
+                    mu.lce_opt,
+                    Lower::Positive,
+                    limits::LENGTH_M,
+                    "m",
+                ),
+                ("width", mu.width, Lower::Positive, limits::RELATIVE, ""),
+                (
+                    "pee_slack",
+                    mu.pee_slack,
+                    Lower::Positive,
+                    limits::RELATIVE,
+                    "",
+                ),
+                (
+                    "see_slack",
+                    mu.see_slack,
+                    Lower::Positive,
+                    limits::LENGTH_M,
+                    "m",
+                ),
+                ("a0", mu.a0, Lower::Symmetric, limits::LENGTH_M, "m"),
+            ] {
+                self.bounded("muscles", &mu.name, what, &[v], lower, max, unit)?;
+            }
             let mut arms = vec![];
             for (coord, &arm) in &mu.moment_arms {
                 let &k = names.get(coord).ok_or_else(|| {
@@ -924,6 +1168,15 @@ impl Compiler<'_> {
                     &mu.name,
                     &format!("moment arm on '{coord}'"),
                     &[arm],
+                )?;
+                self.bounded(
+                    "muscles",
+                    &mu.name,
+                    &format!("moment arm on '{coord}'"),
+                    &[arm],
+                    Lower::Symmetric,
+                    limits::MOMENT_ARM,
+                    "m",
                 )?;
                 arms.push((k, arm));
             }
@@ -981,9 +1234,59 @@ impl Compiler<'_> {
                     hint: "write a number".into(),
                 });
             }
+            for (what, v, lower, max, unit) in [
+                (
+                    "stiffness",
+                    c.stiffness,
+                    Lower::NonNegative,
+                    limits::STIFFNESS,
+                    "N/m",
+                ),
+                (
+                    "damping",
+                    c.damping,
+                    Lower::NonNegative,
+                    limits::DAMPING,
+                    "N s/m^2",
+                ),
+                (
+                    "friction_damping",
+                    c.friction_damping,
+                    Lower::NonNegative,
+                    limits::DAMPING,
+                    "N s/m",
+                ),
+                (
+                    "friction_f0",
+                    c.friction_f0,
+                    Lower::Positive,
+                    limits::FORCE_N,
+                    "N",
+                ),
+            ] {
+                check_range(what, &[v], lower, max, unit).map_err(|(kind, message)| {
+                    ModelError {
+                        kind,
+                        file: self.file.into(),
+                        line: self.contact_line(&c.segment),
+                        item: format!("contact group on '{}'", c.segment),
+                        message,
+                        hint: "see the physical ranges in model/src/limits.rs".into(),
+                    }
+                })?;
+            }
             let mut points = vec![];
             for p in &c.points {
                 self.finite("contacts", &p.name, "position", &p.position)?;
+                self.bounded(
+                    "contacts",
+                    &p.name,
+                    "position coordinate",
+                    &p.position,
+                    Lower::Symmetric,
+                    limits::LENGTH_M,
+                    "m",
+                )?;
                 if m.contact_points.iter().any(|q| q.name == p.name) {
                     return Err(self.duplicate(
                         "contacts",
@@ -1015,6 +1318,14 @@ impl Compiler<'_> {
 
     fn add_frames(&self, m: &mut Model) -> Result<(), ModelError> {
         for f in &self.spec.frames {
+            if m.frames.iter().any(|g| g.name == f.name) {
+                return Err(self.duplicate(
+                    "frames",
+                    &f.name,
+                    "two frames have this name".into(),
+                    "rename one",
+                ));
+            }
             let segment = m.segment_index(&f.segment).ok_or_else(|| {
                 self.err(
                     ErrorKind::UnknownSegment,
@@ -1030,6 +1341,24 @@ impl Compiler<'_> {
                 "origin or orientation",
                 &[f.origin, f.orientation_deg].concat(),
             )?;
+            self.bounded(
+                "frames",
+                &f.name,
+                "origin coordinate",
+                &f.origin,
+                Lower::Symmetric,
+                limits::LENGTH_M,
+                "m",
+            )?;
+            self.bounded(
+                "frames",
+                &f.name,
+                "orientation angle",
+                &f.orientation_deg,
+                Lower::Symmetric,
+                limits::ANGLE_DEG,
+                "deg",
+            )?;
             m.frames.push(Frame {
                 name: f.name.clone(),
                 segment,
@@ -1040,6 +1369,64 @@ impl Compiler<'_> {
         }
         Ok(())
     }
+}
+
+/// Which values below the upper bound of a range are allowed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Lower {
+    /// |x| <= max.
+    Symmetric,
+    /// 0 <= x <= max.
+    NonNegative,
+    /// 0 < x <= max.
+    Positive,
+}
+
+/// The first of `values` outside its range, as (kind, message): not finite, below the
+/// lower bound (a sign error: [`ErrorKind::InvalidValue`]) or above `max`
+/// ([`ErrorKind::OutOfRange`]).
+fn check_range(
+    what: &str,
+    values: &[f64],
+    lower: Lower,
+    max: f64,
+    unit: &str,
+) -> Result<(), (ErrorKind, String)> {
+    let unit = if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    };
+    let range = match lower {
+        Lower::Symmetric => format!("-{max}..={max}{unit}"),
+        Lower::NonNegative => format!("0..={max}{unit}"),
+        Lower::Positive => format!("> 0 and <= {max}{unit}"),
+    };
+    for &v in values {
+        if !v.is_finite() {
+            return Err((
+                ErrorKind::NotFinite,
+                format!("{what} is not a finite number"),
+            ));
+        }
+        let (negative, zero) = (v < 0.0, v == 0.0);
+        if (lower == Lower::NonNegative && negative)
+            || (lower == Lower::Positive && (negative || zero))
+        {
+            let is = if negative { "negative" } else { "zero" };
+            return Err((
+                ErrorKind::InvalidValue,
+                format!("{what} {v}{unit} is {is}: it must be {range}"),
+            ));
+        }
+        if v.abs() > max {
+            return Err((
+                ErrorKind::OutOfRange,
+                format!("{what} {v:e}{unit} is outside the physical range {range}"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Positive definiteness (eigenvalues > 0) and the triangle inequality on the
