@@ -294,3 +294,170 @@ fn number_beyond_a_double_is_out_of_range() {
     );
     assert!(!shown.contains("invalid type"), "{shown}");
 }
+
+// 5. Fuzz: mutated reference models load or are refused, never panic, never hang.
+
+/// xorshift64*, fixed seed: the same cases every run.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+/// Byte ranges of the numbers in `text` (digits with sign, point and exponent).
+fn numbers(text: &str) -> Vec<(usize, usize)> {
+    let b = text.as_bytes();
+    let mut out = vec![];
+    let mut i = 0;
+    while i < b.len() {
+        if b[i].is_ascii_digit() {
+            let start = if i > 0 && b[i - 1] == b'-' { i - 1 } else { i };
+            while i < b.len() && (b[i].is_ascii_digit() || b"._eE+-".contains(&b[i])) {
+                i += 1;
+            }
+            out.push((start, i));
+        } else {
+            i += 1;
+        }
+    }
+    out
+}
+
+/// One random mutation of `text`: characters, lines, numbers or nesting.
+fn mutate(rng: &mut Rng, text: &str) -> String {
+    const EXTREMES: &[&str] = &[
+        "1e308",
+        "-1e308",
+        "1e309",
+        "-1e309",
+        "-1",
+        "0",
+        "-0.0",
+        "nan",
+        ".nan",
+        ".inf",
+        "-.inf",
+        "\"\"",
+        "''",
+        "1e-320",
+        "~",
+        "[]",
+        "{}",
+        "18446744073709551616",
+        "0x10",
+    ];
+    const CHARS: &[u8] = b" :-[]{},#\"'\t\n0a|>&*!?%@`\\";
+    let mut lines: Vec<&str> = text.split_inclusive('\n').collect();
+    let n = text.len();
+    // Mutations work on char boundaries: the reference model is ASCII but mutations
+    // may insert multi-byte text; fall back to the start when a cut is not on one.
+    let at = |k: usize| {
+        let mut k = k.min(n);
+        while !text.is_char_boundary(k) {
+            k -= 1;
+        }
+        k
+    };
+    match rng.below(9) {
+        0 => {
+            let a = at(rng.below(n));
+            let b = at(a + 1 + rng.below(12));
+            format!("{}{}", &text[..a], &text[b..])
+        }
+        1 => {
+            let a = at(rng.below(n));
+            let c = CHARS[rng.below(CHARS.len())] as char;
+            let b = at(a + 1);
+            format!("{}{c}{}", &text[..a], &text[b..])
+        }
+        2 => {
+            let k = rng.below(lines.len());
+            lines.remove(k);
+            lines.concat()
+        }
+        3 => {
+            let k = rng.below(lines.len());
+            let line = lines[k];
+            lines.insert(k, line);
+            lines.concat()
+        }
+        4 => {
+            let (a, b) = (rng.below(lines.len()), rng.below(lines.len()));
+            lines.swap(a, b);
+            lines.concat()
+        }
+        5 | 6 => {
+            let nums = numbers(text);
+            let (a, b) = nums[rng.below(nums.len())];
+            let x = EXTREMES[rng.below(EXTREMES.len())];
+            format!("{}{x}{}", &text[..a], &text[b..])
+        }
+        7 => {
+            let a = at(rng.below(n));
+            let depth = [10, 70, 1_000, 50_000][rng.below(4)];
+            let open = ["[", "{", "- ", "[{"][rng.below(4)].repeat(depth);
+            format!("{}{open}{}", &text[..a], &text[a..])
+        }
+        _ => {
+            // Indent a random line deeper, or strip its indentation.
+            let k = rng.below(lines.len());
+            let line = lines[k];
+            let new = if rng.below(2) == 0 {
+                format!("{}{line}", " ".repeat(1 + rng.below(200)))
+            } else {
+                line.trim_start().to_string()
+            };
+            lines[k] = &new;
+            lines.concat()
+        }
+    }
+}
+
+/// 800 cases (about 4 s in debug); `STANCE_FUZZ_CASES=N STANCE_FUZZ_SEED=S` runs others.
+#[test]
+fn mutated_reference_model_never_panics_or_hangs() {
+    let text = reference();
+    let env = |key: &str, default: u64| {
+        std::env::var(key)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(default)
+    };
+    let mut rng = Rng(env("STANCE_FUZZ_SEED", 0x5eed_2003_0000_0001) | 1);
+    let (mut ok, mut refused) = (0, 0);
+    let whole = Instant::now();
+    for case in 0..env("STANCE_FUZZ_CASES", 800) {
+        let mut bad = text.clone();
+        for _ in 0..1 + rng.below(3) {
+            bad = mutate(&mut rng, &bad);
+        }
+        let start = Instant::now();
+        let result = std::panic::catch_unwind(|| Model::from_yaml(&bad, "fuzz.yaml"));
+        let took = start.elapsed();
+        let shown = |bad: &str| bad.chars().take(2_000).collect::<String>();
+        match result {
+            Ok(Ok(_)) => ok += 1,
+            Ok(Err(e)) => {
+                refused += 1;
+                assert!(e.to_string().starts_with("fuzz.yaml"), "case {case}: {e}");
+            }
+            Err(_) => panic!("case {case} panicked on:\n{}", shown(&bad)),
+        }
+        assert!(
+            took < Duration::from_secs(2),
+            "case {case} took {took:?} on:\n{}",
+            shown(&bad)
+        );
+    }
+    assert!(ok > 0 && refused > 0, "{ok} loaded, {refused} refused");
+    eprintln!("{ok} loaded, {refused} refused in {:?}", whole.elapsed());
+}
