@@ -1,9 +1,10 @@
 //! `stance dynamics`: one state in, mass matrix, bias, accelerations and reaction loads out, as JSON.
 
 use crate::load_model as load;
+use serde::de::{self, Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
 use serde_json::{json, Map, Value};
 use stance_generated::Engine;
-use stance_model::Model;
+use stance_model::{AxisKind, Model};
 use stance_runtime::{Dynamics, GenericDynamics};
 use std::path::Path;
 
@@ -15,23 +16,104 @@ struct State {
     wrenches: Vec<f64>,
 }
 
+/// The largest magnitude of a state's numbers, per kind: generous, but small enough that
+/// squares and products of them stay far from overflow.
+const MAX_ANGLE_RAD: f64 = 1_000.0;
+const MAX_TRANSLATION_M: f64 = 100.0;
+const MAX_SPEED: f64 = 10_000.0;
+const MAX_FORCE: f64 = 1e7;
+
+/// A JSON value read with every object's keys checked for duplicates (serde_json's
+/// `Value` keeps the last of two equal keys without a word).
+struct Unique(Value);
+
+impl<'de> Deserialize<'de> for Unique {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(UniqueVisitor).map(Unique)
+    }
+}
+
+struct UniqueVisitor;
+
+impl<'de> Visitor<'de> for UniqueVisitor {
+    type Value = Value;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+    fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
+        Ok(Value::Bool(v))
+    }
+    fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_str<E>(self, v: &str) -> Result<Value, E> {
+        Ok(Value::String(v.into()))
+    }
+    fn visit_string<E>(self, v: String) -> Result<Value, E> {
+        Ok(Value::String(v))
+    }
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_none<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Value, D::Error> {
+        Unique::deserialize(d).map(|u| u.0)
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+        let mut out = vec![];
+        while let Some(Unique(v)) = seq.next_element()? {
+            out.push(v);
+        }
+        Ok(Value::Array(out))
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Value, A::Error> {
+        let mut out = Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            if out.contains_key(&key) {
+                return Err(de::Error::custom(format!(
+                    "duplicate key '{key}' (a key may appear once in an object)"
+                )));
+            }
+            let Unique(v) = map.next_value()?;
+            out.insert(key, v);
+        }
+        Ok(Value::Object(out))
+    }
+}
+
 /// A vector given either as an array in state order or as an object keyed by name.
+/// `limits[i]` is (the largest magnitude, its unit) of entry `i`.
 fn vector(
     file: &str,
     key: &str,
     value: Option<&Value>,
     names: &[&str],
+    limits: &[(f64, &str)],
 ) -> Result<Vec<f64>, String> {
     let n = names.len();
-    let number = |v: &Value, what: &str| -> Result<f64, String> {
+    let number = |v: &Value, i: usize, what: &str| -> Result<f64, String> {
         let x = v
             .as_f64()
             .ok_or_else(|| format!("{file}: '{key}' {what} is not a number"))?;
-        if x.is_finite() {
-            Ok(x)
-        } else {
-            Err(format!("{file}: '{key}' {what} is not finite"))
+        if !x.is_finite() {
+            return Err(format!("{file}: '{key}' {what} is not finite"));
         }
+        let (max, unit) = limits[i];
+        if x.abs() > max {
+            return Err(format!(
+                "{file}: '{key}' {what} is {x:e} {unit}, outside the range -{max:e}..={max:e} {unit} a state may have"
+            ));
+        }
+        Ok(x)
     };
     match value {
         None | Some(Value::Null) => Ok(vec![0.0; n]),
@@ -45,7 +127,7 @@ fn vector(
             }
             a.iter()
                 .enumerate()
-                .map(|(i, v)| number(v, &format!("entry {i}")))
+                .map(|(i, v)| number(v, i, &format!("entry {i} ('{}')", names[i])))
                 .collect()
         }
         Some(Value::Object(o)) => {
@@ -57,7 +139,7 @@ fn vector(
                         names.join(", ")
                     )
                 })?;
-                out[i] = number(v, &format!("'{name}'"))?;
+                out[i] = number(v, i, &format!("'{name}'"))?;
             }
             Ok(out)
         }
@@ -70,8 +152,13 @@ fn vector(
 fn read_state(path: &Path, model: &Model) -> Result<State, String> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
-    let v: Value = serde_json::from_str(&text)
-        .map_err(|e| format!("{file}:{}: not valid JSON: {e}", e.line()))?;
+    let Unique(v) = serde_json::from_str(&text).map_err(|e| {
+        if e.is_data() {
+            format!("{file}:{}: {e}", e.line())
+        } else {
+            format!("{file}:{}: not valid JSON: {e}", e.line())
+        }
+    })?;
     let obj = v
         .as_object()
         .ok_or_else(|| format!("{file}: expected an object with q, u, tau"))?;
@@ -83,6 +170,21 @@ fn read_state(path: &Path, model: &Model) -> Result<State, String> {
         }
     }
     let coords: Vec<&str> = model.coordinates.iter().map(|c| c.name.as_str()).collect();
+    let angle_or_length = |c: &stance_model::Coordinate| match c.kind {
+        AxisKind::Revolute => (MAX_ANGLE_RAD, "rad"),
+        AxisKind::Prismatic => (MAX_TRANSLATION_M, "m"),
+    };
+    let q_limits: Vec<_> = model.coordinates.iter().map(angle_or_length).collect();
+    let speed = |c: &stance_model::Coordinate| match c.kind {
+        AxisKind::Revolute => (MAX_SPEED, "rad/s"),
+        AxisKind::Prismatic => (MAX_SPEED, "m/s"),
+    };
+    let u_limits: Vec<_> = model.coordinates.iter().map(speed).collect();
+    let force = |c: &stance_model::Coordinate| match c.kind {
+        AxisKind::Revolute => (MAX_FORCE, "N m"),
+        AxisKind::Prismatic => (MAX_FORCE, "N"),
+    };
+    let tau_limits: Vec<_> = model.coordinates.iter().map(force).collect();
     let mut wrenches = vec![0.0; 6 * model.segments.len()];
     if let Some(w) = obj.get("wrenches") {
         let w = w.as_object().ok_or_else(|| {
@@ -97,19 +199,37 @@ fn read_state(path: &Path, model: &Model) -> Result<State, String> {
                 &format!("wrenches.{seg}"),
                 Some(value),
                 &["fx", "fy", "fz", "mx", "my", "mz"],
+                &[(MAX_FORCE, "N"); 3]
+                    .into_iter()
+                    .chain([(MAX_FORCE, "N m"); 3])
+                    .collect::<Vec<_>>(),
             )?;
             wrenches[6 * s..6 * s + 6].copy_from_slice(&six);
         }
     }
     Ok(State {
-        q: vector(&file, "q", obj.get("q"), &coords)?,
-        u: vector(&file, "u", obj.get("u"), &coords)?,
-        tau: vector(&file, "tau", obj.get("tau"), &coords)?,
+        q: vector(&file, "q", obj.get("q"), &coords, &q_limits)?,
+        u: vector(&file, "u", obj.get("u"), &coords, &u_limits)?,
+        tau: vector(&file, "tau", obj.get("tau"), &coords, &tau_limits)?,
         wrenches,
     })
 }
 
-fn evaluate<D: Dynamics>(d: &D, model: &Model, s: &State, engine: &str) -> Value {
+/// The first entry of a result that is not finite, named: `what[name] = NaN`.
+fn first_not_finite(what: &str, values: &[f64], name: impl Fn(usize) -> String) -> Option<String> {
+    values
+        .iter()
+        .position(|v| !v.is_finite())
+        .map(|i| format!("{what}[{}] = {}", name(i), values[i]))
+}
+
+fn evaluate<D: Dynamics>(
+    d: &D,
+    model: &Model,
+    s: &State,
+    engine: &str,
+    state_file: &str,
+) -> Result<Value, String> {
     let n = model.nq();
     let mut ws = d.workspace();
     let mut m = vec![0.0; n * n];
@@ -121,6 +241,32 @@ fn evaluate<D: Dynamics>(d: &D, model: &Model, s: &State, engine: &str) -> Value
     let mut loads = vec![0.0; 6 * model.segments.len()];
     d.reaction_loads(&mut ws, &s.q, &s.u, &qdd, &s.wrenches, &mut loads);
     let (kinetic, potential) = d.energy(&mut ws, &s.q, &s.u);
+    // JSON has no NaN or infinity (serde_json writes null): refuse such a result.
+    let coord = |i: usize| model.coordinates[i].name.clone();
+    let component = ["fx", "fy", "fz", "mx", "my", "mz"];
+    let bad = first_not_finite("mass_matrix", &m, |i| {
+        format!("{}, {}", coord(i / n.max(1)), coord(i % n.max(1)))
+    })
+    .or_else(|| first_not_finite("bias", &bias, coord))
+    .or_else(|| first_not_finite("accelerations", &qdd, coord))
+    .or_else(|| {
+        first_not_finite("reaction_loads", &loads, |i| {
+            format!("{}.{}", model.joints[i / 6].name, component[i % 6])
+        })
+    })
+    .or_else(|| {
+        first_not_finite("energy_J", &[kinetic, potential], |i| {
+            ["kinetic", "potential"][i].to_string()
+        })
+    });
+    if let Some(bad) = bad {
+        return Err(format!(
+            "{state_file}: the dynamics of model '{}' at this state are not finite ({bad}): \
+             the state or the model's numbers are beyond what a double can hold, or the mass \
+             matrix is singular",
+            model.name
+        ));
+    }
     let reactions: Vec<Value> = model
         .segments
         .iter()
@@ -147,7 +293,11 @@ fn evaluate<D: Dynamics>(d: &D, model: &Model, s: &State, engine: &str) -> Value
     out.insert("q".into(), json!(s.q));
     out.insert("u".into(), json!(s.u));
     out.insert("tau".into(), json!(s.tau));
-    out.insert("mass_matrix".into(), json!(m.chunks(n).collect::<Vec<_>>()));
+    // `n.max(1)`: a model with no coordinates has an empty mass matrix.
+    out.insert(
+        "mass_matrix".into(),
+        json!(m.chunks(n.max(1)).collect::<Vec<_>>()),
+    );
     out.insert("bias".into(), json!(bias));
     out.insert("accelerations".into(), json!(qdd));
     out.insert("reaction_loads".into(), json!(reactions));
@@ -155,19 +305,21 @@ fn evaluate<D: Dynamics>(d: &D, model: &Model, s: &State, engine: &str) -> Value
         "energy_J".into(),
         json!({"kinetic": kinetic, "potential": potential}),
     );
-    Value::Object(out)
+    Ok(Value::Object(out))
 }
 
 pub fn run(model_path: &Path, state_path: &Path, engine: &str) -> Result<(), String> {
     let model = load(model_path)?;
     let state = read_state(state_path, &model)?;
+    let state_file = state_path.display().to_string();
     let value = match engine {
         "generic" => evaluate(
             &GenericDynamics::new(model.clone()),
             &model,
             &state,
             "generic",
-        ),
+            &state_file,
+        )?,
         "generated" => {
             let engine = Engine::for_model(&model);
             if let Some(note) = engine.note() {
@@ -175,7 +327,7 @@ pub fn run(model_path: &Path, state_path: &Path, engine: &str) -> Result<(), Str
                     "{note}: put its file in model/ and rebuild, or use --engine generic"
                 ));
             }
-            evaluate(&engine, &model, &state, "generated")
+            evaluate(&engine, &model, &state, "generated", &state_file)?
         }
         other => {
             return Err(format!(

@@ -3,6 +3,9 @@
 use crate::io::write_atomic;
 use std::path::Path;
 
+/// The largest `--strength`: a factor beyond this is a typo, not a subject.
+const MAX_STRENGTH: f64 = 1_000.0;
+
 /// Writes `model` scaled to `mass_kg` and `height_m`, every Fmax then times `strength`.
 pub fn run(
     model: &Path,
@@ -11,6 +14,36 @@ pub fn run(
     strength: f64,
     output: &Path,
 ) -> Result<(), String> {
+    use stance_model::limits::{SUBJECT_HEIGHT_M, SUBJECT_MASS_KG};
+    for (flag, value, what, max, unit) in [
+        (
+            "--mass",
+            mass_kg,
+            "the subject's body mass",
+            SUBJECT_MASS_KG,
+            " kg",
+        ),
+        (
+            "--height",
+            height_m,
+            "the subject's body height",
+            SUBJECT_HEIGHT_M,
+            " m",
+        ),
+        (
+            "--strength",
+            strength,
+            "the factor on every Fmax",
+            MAX_STRENGTH,
+            "",
+        ),
+    ] {
+        if !(value.is_finite() && value > 0.0 && value <= max) {
+            return Err(format!(
+                "{flag} {value}: {what} must be a number > 0 and <= {max}{unit}"
+            ));
+        }
+    }
     let m = crate::load_model(model)?;
     let mut scaled = stance_model::scale::scale(&m.file, &m.source, mass_kg, height_m)
         .map_err(|e| e.to_string())?;
@@ -24,7 +57,11 @@ pub fn run(
     );
     let text = header + &yaml;
     stance_model::Model::from_yaml(&text, &output.display().to_string())
-        .map_err(|e| format!("the scaled model does not validate: {e}"))?;
+        .map_err(|e| {
+            format!(
+                "scaling to --mass {mass_kg} --height {height_m} --strength {strength} gives a model that does not validate (nothing written): {e}"
+            )
+        })?;
     write_atomic(output, &text)?;
     println!(
         "wrote {} ({} kg, {} m, strength x {strength})",
