@@ -172,3 +172,19 @@ fn a_lock_on_an_unknown_coordinate_names_the_file_and_the_name() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Regression: an OpenSim file whose header lacks `endheader` was read as CSV and reported
+/// as "the first column must be 'time'"; now the error says what is missing.
+#[test]
+fn missing_endheader_is_named() {
+    let text = "run500\nversion=1\nnRows=2\nnColumns=2\ninDegrees=yes\ntime\tknee\n0\t1\n0.01\t2\n";
+    for file in ["ik.mot", "ik.txt"] {
+        let e = Table::parse(text, file).unwrap_err();
+        assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
+        let e = e.to_string();
+        assert!(e.starts_with(file) && e.contains("no 'endheader' line"), "{e}");
+    }
+    // A CSV file is still read as one.
+    let t = Table::parse("time,knee\n0,1\n0.01,2\n", "ik.csv").unwrap();
+    assert_eq!(t.names, ["time", "knee"]);
+}

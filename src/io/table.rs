@@ -66,6 +66,20 @@ impl Table {
             Some(e) => (&lines[..e], e + 1, false),
             None => (&lines[..0], 0, true),
         };
+        // An OpenSim file whose header lacks `endheader` would otherwise be read as CSV and
+        // refused for its first column, far from the real fault.
+        let opensim_name = [".mot", ".sto"]
+            .iter()
+            .any(|x| file.to_ascii_lowercase().ends_with(x));
+        let opensim_header = lines
+            .iter()
+            .take(12)
+            .any(|l| l.trim_start().starts_with("version=") || l.trim_start().starts_with("nRows="));
+        if csv && (opensim_name || opensim_header) {
+            return Err(format!(
+                "{file}: no 'endheader' line: an OpenSim .mot/.sto header (name, version=, nRows=, nColumns=, inDegrees=) must end with a line 'endheader' before the column names; add it, or give a CSV file whose first line names the columns"
+            ));
+        }
         let in_degrees = header.iter().find_map(|l| {
             let (k, v) = l.split_once('=')?;
             (k.trim() == "inDegrees").then(|| v.trim().eq_ignore_ascii_case("yes"))
