@@ -420,7 +420,8 @@ fn validate_with<D: Dynamics>(
     if let Some(note) = fit_speed_filter_note(fit_json, ds.speed_filter_hz) {
         monitor.note(&note);
     }
-    let target = Target::new(trials).map_err(|e| format!("{}: {e}", dataset.display()))?;
+    let mut target = Target::new(trials).map_err(|e| format!("{}: {e}", dataset.display()))?;
+    target.leave_out_locked(model, &ds.locked);
     let problem = Problem::new(model, dynamics, &target, ds.run_config(model));
     if x.len() != problem.scenario.layout.len() {
         return Err(format!(

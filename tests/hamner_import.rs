@@ -101,3 +101,36 @@ fn hamner_data_set_locks_the_subtalar_that_its_ik_locked() {
     assert_eq!(ds.locked, vec![subtalar]);
     assert_eq!(ds.run_config(&model).locked, vec![subtalar]);
 }
+
+/// Regression: pooling both feet brought the locked subtalar into the cost (each foot's IK
+/// locked it at its own constant, so pooled it varies a little), raising the variables to
+/// 12 and the limit to 9,600. A data set's `lock:` coordinates are now left out of the cost.
+#[test]
+fn locked_coordinates_stay_out_of_the_cost_when_feet_are_pooled() {
+    if !shared("grf.mot").exists() {
+        assert!(std::env::var_os("CI").is_none(), "CI needs ../shared/data");
+        eprintln!("shared data not present; skipping");
+        return;
+    }
+    let model = Model::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/model/mclean2003.yaml"
+    ))
+    .unwrap();
+    let path = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/hamner2013/dataset_both_feet.yaml"
+    ));
+    let (ds, _, trials) = stance::trials::read_dataset(&model, &path).unwrap();
+    assert_eq!(trials.len(), 6, "3 right and 3 left stances");
+    let subtalar = MEASURED
+        .iter()
+        .position(|m| *m == "subtalar_inversion")
+        .unwrap();
+    let mut target = Target::new(trials).unwrap();
+    assert!(target.variables.contains(&subtalar), "pooled, it varies");
+    target.leave_out_locked(&model, &ds.locked);
+    assert!(!target.variables.contains(&subtalar));
+    assert!(target.excluded.iter().any(|(j, why)| *j == subtalar && why.contains("lock")));
+    assert_eq!(target.validity_limit(), 4.0 * 200.0 * target.variables.len() as f64);
+}

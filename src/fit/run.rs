@@ -230,7 +230,9 @@ fn fit_with<D: Dynamics>(
     }
     let filter = speed_filter_flag(opts.speed_filter_hz)?;
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
-    let target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
+    let mut target =
+        Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
+    target.leave_out_locked(model, &dataset.locked);
     let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
     let layout = problem.scenario.layout.clone();
     let (lower, upper) = layout.bounds();

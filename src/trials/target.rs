@@ -715,6 +715,28 @@ impl Target {
         })
     }
 
+    /// Leaves the coordinates a data set locks (`lock:`, model indices) out of the cost:
+    /// every simulation holds them, so their spread is the data's (e.g. each foot's subtalar
+    /// locked at its own constant when both feet are pooled), not something a fit can follow.
+    pub fn leave_out_locked(&mut self, model: &Model, locked: &[usize]) {
+        let names: Vec<&str> = locked
+            .iter()
+            .map(|&k| model.coordinates[k].name.as_str())
+            .collect();
+        let (out, keep): (Vec<usize>, Vec<usize>) = self
+            .variables
+            .iter()
+            .partition(|&&j| names.contains(&MEASURED[j]));
+        self.variables = keep;
+        for j in out {
+            self.excluded.push((
+                j,
+                "locked in every simulation (the data set's lock:); left out of the cost".into(),
+            ));
+        }
+        self.excluded.sort_by_key(|(j, _)| *j);
+    }
+
     /// The paper's validity limit J < 4 x variables x samples (two SD on average).
     pub fn validity_limit(&self) -> f64 {
         4.0 * (self.variables.len() * SAMPLES) as f64
