@@ -12,7 +12,6 @@ use stance_runtime::{Dynamics, Integrator, Stats, Tolerances};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-
 /// Nanoseconds per call of `f`, from as many calls as fit in `seconds`.
 pub fn time_per_call(seconds: f64, mut f: impl FnMut()) -> f64 {
     let mut calls = 16u64;

@@ -82,9 +82,7 @@ pub fn run(out: &Path, trials: usize, seed: u64) -> crate::Result<()> {
     let model = Model::load(bundled::model())?;
     let heel = read_heelstrike(&bundled::sidestep_heelstrike(), &model)?;
     let controls = read_controls(&bundled::sidestep_controls(), &model)?;
-    let mapping = Mapping::read(
-        &bundled::root().join("data/mappings/opensim_right.yaml"),
-    )?;
+    let mapping = Mapping::read(&bundled::root().join("data/mappings/opensim_right.yaml"))?;
     let mut cfg = controls.run_config(&model);
     cfg.duration = SIMULATED_S;
     std::fs::create_dir_all(out).map_err(|e| crate::Error::io(out, "cannot create", e))?;

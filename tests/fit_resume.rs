@@ -199,7 +199,10 @@ fn two_fits_cannot_share_a_folder() {
     let _ = first.wait();
     assert!(!second.status.success(), "the second fit ran");
     let err = String::from_utf8_lossy(&second.stderr);
-    assert!(err.contains("another process") && err.contains("--out"), "{err}");
+    assert!(
+        err.contains("another process") && err.contains("--out"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(out);
 }
 
@@ -246,7 +249,11 @@ fn a_fit_whose_every_simulation_fails_says_so() {
             dataset.to_str().unwrap(),
         ],
     );
-    assert!(!o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        !o.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("every one of the") && err.contains("simulations failed"),

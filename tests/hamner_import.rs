@@ -131,6 +131,12 @@ fn locked_coordinates_stay_out_of_the_cost_when_feet_are_pooled() {
     assert!(target.variables.contains(&subtalar), "pooled, it varies");
     target.leave_out_locked(&model, &ds.locked);
     assert!(!target.variables.contains(&subtalar));
-    assert!(target.excluded.iter().any(|(j, why)| *j == subtalar && why.contains("lock")));
-    assert_eq!(target.validity_limit(), 4.0 * 200.0 * target.variables.len() as f64);
+    assert!(target
+        .excluded
+        .iter()
+        .any(|(j, why)| *j == subtalar && why.contains("lock")));
+    assert_eq!(
+        target.validity_limit(),
+        4.0 * 200.0 * target.variables.len() as f64
+    );
 }

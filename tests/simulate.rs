@@ -500,5 +500,8 @@ fn simulate_writes_no_half_result_set() {
         .collect();
     names.sort();
     assert_eq!(names.len(), 10, "{names:?}");
-    assert!(names.iter().all(|n| !n.starts_with('.')), "no temporary left: {names:?}");
+    assert!(
+        names.iter().all(|n| !n.starts_with('.')),
+        "no temporary left: {names:?}"
+    );
 }

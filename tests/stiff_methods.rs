@@ -11,13 +11,13 @@ use stance::io::HeelStrike;
 use stance::simulation::load_inputs;
 use stance_generated::mclean2003::Param;
 use stance_model::Model;
+use stance_runtime::alloc_count::{self, CountingAllocator};
 use stance_runtime::config::{Method, RunConfig};
 use stance_runtime::integrate::rosenbrock::Rosenbrock;
 use stance_runtime::jacobian::StiffSolver;
 use stance_runtime::rhs::Rhs;
 use stance_runtime::simulate::{initial_state, Simulator, Trajectory};
 use stance_runtime::Tolerances;
-use stance_runtime::alloc_count::{self, CountingAllocator};
 use std::time::Instant;
 
 #[global_allocator]

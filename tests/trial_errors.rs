@@ -182,7 +182,10 @@ fn missing_endheader_is_named() {
         let e = Table::parse(text, file).unwrap_err();
         assert!(matches!(e, stance::Error::Input(_)), "{e:?}");
         let e = e.to_string();
-        assert!(e.starts_with(file) && e.contains("no 'endheader' line"), "{e}");
+        assert!(
+            e.starts_with(file) && e.contains("no 'endheader' line"),
+            "{e}"
+        );
     }
     // A CSV file is still read as one.
     let t = Table::parse("time,knee\n0,1\n0.01,2\n", "ik.csv").unwrap();

@@ -71,8 +71,14 @@ fn reaches(graph: &BTreeMap<String, BTreeSet<String>>, from: &str, to: &str) -> 
 #[test]
 fn runtime_modules_import_no_cycle() {
     let graph = imports();
-    assert!(graph.contains_key("rhs") && graph["rhs"].contains("muscle"), "{graph:?}");
+    assert!(
+        graph.contains_key("rhs") && graph["rhs"].contains("muscle"),
+        "{graph:?}"
+    );
     for m in graph.keys() {
-        assert!(!reaches(&graph, m, m), "module {m} imports itself through {graph:?}");
+        assert!(
+            !reaches(&graph, m, m),
+            "module {m} imports itself through {graph:?}"
+        );
     }
 }

@@ -230,8 +230,7 @@ fn fit_with<D: Dynamics>(
     }
     let filter = speed_filter_flag(opts.speed_filter_hz)?;
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
-    let mut target =
-        Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
+    let mut target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     target.leave_out_locked(model, &dataset.locked);
     let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
     let layout = problem.scenario.layout.clone();
@@ -320,7 +319,11 @@ fn fit_with<D: Dynamics>(
         ));
     }
     if outcome.best_f >= FAILED_COST {
-        return Err(every_simulation_failed(&problem, &outcome.best_x, outcome.evaluations));
+        return Err(every_simulation_failed(
+            &problem,
+            &outcome.best_x,
+            outcome.evaluations,
+        ));
     }
     write_results(
         opts,
@@ -393,9 +396,17 @@ fn write_results<D: Dynamics>(
 /// Why a fit none of whose simulations succeeded failed: the best point simulated once more.
 fn every_simulation_failed<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64], n: u64) -> String {
     let s = &problem.scenario;
-    let why = match s.simulate(&mut s.simulator(), x, &problem.q0, &problem.u0, &mut Trajectory::default()) {
+    let why = match s.simulate(
+        &mut s.simulator(),
+        x,
+        &problem.q0,
+        &problem.u0,
+        &mut Trajectory::default(),
+    ) {
         Err(e) => e.to_string(),
-        Ok(()) => "the simulations ran but their cost was not finite (NaN or infinite values)".into(),
+        Ok(()) => {
+            "the simulations ran but their cost was not finite (NaN or infinite values)".into()
+        }
     };
     format!(
         "every one of the {n} simulations failed, so there is no fit (nothing was written but the checkpoint); the best point fails with: {why}; check the data set's initial states (units, inDegrees) and the model"

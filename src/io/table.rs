@@ -71,10 +71,9 @@ impl Table {
         let opensim_name = [".mot", ".sto"]
             .iter()
             .any(|x| file.to_ascii_lowercase().ends_with(x));
-        let opensim_header = lines
-            .iter()
-            .take(12)
-            .any(|l| l.trim_start().starts_with("version=") || l.trim_start().starts_with("nRows="));
+        let opensim_header = lines.iter().take(12).any(|l| {
+            l.trim_start().starts_with("version=") || l.trim_start().starts_with("nRows=")
+        });
         if csv && (opensim_name || opensim_header) {
             return Err(format!(
                 "{file}: no 'endheader' line: an OpenSim .mot/.sto header (name, version=, nRows=, nColumns=, inDegrees=) must end with a line 'endheader' before the column names; add it, or give a CSV file whose first line names the columns"

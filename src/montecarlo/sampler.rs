@@ -172,7 +172,10 @@ mod tests {
         let trials = [trial(0.1), trial(1e308)];
         let (q0, u0) = (vec![0.5e308; nq], vec![0.1; nq]);
         let e = Sampler::new(&model, &q0, &u0, &trials).unwrap_err();
-        assert!(e.contains("not a finite number") && e.contains("angle of '"), "{e}");
+        assert!(
+            e.contains("not a finite number") && e.contains("angle of '"),
+            "{e}"
+        );
         let fine = [trial(0.1), trial(0.2)];
         let s = Sampler::new(&model, &vec![0.15; nq], &u0, &fine).unwrap();
         assert!(s.vars.iter().all(|v| v.sd.is_finite()));

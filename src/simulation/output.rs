@@ -348,11 +348,20 @@ pub fn write_outputs(
     let t_ms: Vec<f64> = o.traj.time.iter().map(|t| t * 1000.0).collect();
     type Draw<'d> = Box<dyn Fn(&Path) -> std::result::Result<(), String> + 'd>;
     let mut pngs: Vec<(PathBuf, Draw<'_>)> = vec![
-        (out.join("angles.png"), Box::new(|p: &Path| angles_plot(p, model, o, &t_ms))),
-        (out.join("grf.png"), Box::new(|p: &Path| grf_plot(p, o, bw, &t_ms))),
+        (
+            out.join("angles.png"),
+            Box::new(|p: &Path| angles_plot(p, model, o, &t_ms)),
+        ),
+        (
+            out.join("grf.png"),
+            Box::new(|p: &Path| grf_plot(p, o, bw, &t_ms)),
+        ),
     ];
     if !o.traj.knee.is_empty() {
-        pngs.push((out.join("knee_loads.png"), Box::new(|p: &Path| knee_plot(p, o, &t_ms))));
+        pngs.push((
+            out.join("knee_loads.png"),
+            Box::new(|p: &Path| knee_plot(p, o, &t_ms)),
+        ));
     }
     let targets: Vec<PathBuf> = texts
         .iter()
