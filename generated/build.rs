@@ -105,7 +105,7 @@ impl EngineCode {
 pub enum Engine {{
 {variants}    /// The generic (Featherstone) dynamics of the file; `note`: why [`Engine::for_model`]
     /// fell back to it (None when asked for it with [`Engine::generic`]).
-    Generic {{ dynamics: stance_runtime::GenericDynamics, note: Option<String> }},
+    Generic {{ dynamics: Box<stance_runtime::GenericDynamics>, note: Option<String> }},
 }}
 
 /// Scratch of an [`Engine`] for one thread: the workspace of its variant.
@@ -134,7 +134,7 @@ impl Engine {{
 
     fn new_workspace(&self) -> EngineWorkspace {{
         match self {{
-{new_workspace}            Engine::Generic {{ dynamics, .. }} => EngineWorkspace::Generic(stance_runtime::Dynamics::workspace(dynamics)),
+{new_workspace}            Engine::Generic {{ dynamics, .. }} => EngineWorkspace::Generic(stance_runtime::Dynamics::workspace(&**dynamics)),
         }}
     }}
 }}

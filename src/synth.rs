@@ -157,7 +157,7 @@ pub fn run(out: &Path, trials: usize, seed: u64) -> crate::Result<()> {
     }
     write_atomic(&out.join("truth.yaml"), &truth)?;
     write_atomic(&out.join("dataset.yaml"), &dataset)?;
-    write_atomic(&out.join("README.md"), &readme(trials, seed))?;
+    write_atomic(&out.join("README.md"), readme(trials, seed))?;
     Ok(())
 }
 

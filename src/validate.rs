@@ -433,11 +433,11 @@ fn validate_with<D: Dynamics>(
     let v = validate(&problem, x)?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
     plots(out, &target, &v, ds.synthetic)?;
-    write_atomic(&out.join("table3.csv"), &table_csv(&v))?;
+    write_atomic(&out.join("table3.csv"), table_csv(&v))?;
     let report_path = out.join("report.md");
     write_atomic(
         &report_path,
-        &report(model, &target, &v, &ds, &dataset.display().to_string()),
+        report(model, &target, &v, &ds, &dataset.display().to_string()),
     )?;
     monitor.note(&format!(
         "validation: J = {:.0} (limit {:.0}); report in {}",

@@ -69,7 +69,7 @@ impl Engine {
             None => format!("no generated code for a model named '{}'", model.name),
         };
         Engine::Generic {
-            dynamics: GenericDynamics::new(model.clone()),
+            dynamics: Box::new(GenericDynamics::new(model.clone())),
             note: Some(note),
         }
     }
@@ -77,7 +77,7 @@ impl Engine {
     /// The generic dynamics of `model`, whatever code was generated (no note).
     pub fn generic(model: &stance_model::Model) -> Engine {
         Engine::Generic {
-            dynamics: GenericDynamics::new(model.clone()),
+            dynamics: Box::new(GenericDynamics::new(model.clone())),
             note: None,
         }
     }

@@ -2,7 +2,7 @@
 //! its result set written to a folder and its summary printed.
 
 use crate::bundled;
-use crate::simulation::{self, output};
+use crate::simulation::{self, output, Engine};
 use std::path::{Path, PathBuf};
 
 pub fn run(
@@ -16,17 +16,20 @@ pub fn run(
     let initial = initial.map_or_else(bundled::sidestep_heelstrike, Path::to_path_buf);
     let out = out.map_or_else(|| PathBuf::from("results/simulate"), Path::to_path_buf);
     let (model, heel, cfg) = simulation::load_inputs(&model_path, &controls, &initial)?;
-    if let Some(note) = simulation::engine_note(&model) {
-        println!("note: {note}");
+    let engine = Engine::for_model(&model);
+    if let Some(note) = engine.note() {
+        println!("note: {note}; simulating with the generic (Featherstone) dynamics");
     }
-    let o = simulation::simulate(&model, &heel, &cfg).map_err(|e| crate::Error::Simulation {
+    let o = simulation::simulate_with(&engine, &model, &heel, &cfg, engine.kind()).map_err(|e| {
+        crate::Error::Simulation {
         context: format!(
             "simulation of model '{}' from {} with {} failed (nothing was written; try other initial speeds or controls)",
             model.name,
             initial.display(),
             controls.display()
         ),
-        source: e,
+            source: e,
+        }
     })?;
     let source = output::Source {
         model_file: &model_path,

@@ -376,11 +376,11 @@ fn write_results<D: Dynamics>(
     let fit_path = opts.out.join("fit.json");
     write_atomic(
         &fit_path,
-        &serde_json::to_string_pretty(&result).expect("JSON values serialise"),
+        serde_json::to_string_pretty(&result).expect("JSON values serialise"),
     )?;
     write_atomic(
         &opts.out.join("controls.yaml"),
-        &controls_yaml(model, &cfg, outcome.best_f, synthetic),
+        controls_yaml(model, &cfg, outcome.best_f, synthetic),
     )?;
     monitor.note(&format!(
         "J = {:.1} ({} the validity limit {limit:.0}) after {} simulations; {:.0} simulations/s; results in {}",

@@ -504,8 +504,8 @@ pub fn write_report(
     let rows = read_rows(&dir.join(SAMPLES_CSV))?;
     let s = Summary::new(manifest.clone(), &rows);
     histograms(&dir.join("histograms.png"), &s)?;
-    write_atomic(&dir.join("percentiles.csv"), &percentiles_csv(&s))?;
-    write_atomic(&dir.join("summary.md"), &summary_md(&s, timing, true))?;
+    write_atomic(&dir.join("percentiles.csv"), percentiles_csv(&s))?;
+    write_atomic(&dir.join("summary.md"), summary_md(&s, timing, true))?;
     Ok(s)
 }
 

@@ -235,7 +235,7 @@ fn run_with<D: Dynamics>(
                 json.display()
             ));
         }
-        write_atomic(&json, &manifest.to_json())?;
+        write_atomic(&json, manifest.to_json())?;
     }
     let head = header(&sampler.vars);
     let done = file.prepare(&head, opts.shard, opts.n, resuming, &csv)?;

@@ -92,7 +92,7 @@ pub fn simulate_with<D: Dynamics>(
 
 /// Simulates with the model's engine ([`Engine::for_model`]: its generated code with this
 /// model's numbers, or the generic dynamics when no code was generated for a model of that
-/// name or that code does not fit the file's tree; see [`engine_note`]).
+/// name or that code does not fit the file's tree; [`Engine::note`] says why).
 pub fn simulate(
     model: &Model,
     heel: &HeelStrike,
@@ -100,14 +100,6 @@ pub fn simulate(
 ) -> Result<Simulation, SimulationError> {
     let engine = Engine::for_model(model);
     simulate_with(&engine, model, heel, cfg, engine.kind())
-}
-
-/// Why the simulation of `model` runs the generic dynamics, or `None` if it runs generated
-/// code.
-pub fn engine_note(model: &Model) -> Option<String> {
-    Engine::for_model(model)
-        .note()
-        .map(|n| format!("{n}; simulating with the generic (Featherstone) dynamics"))
 }
 
 /// Model, heel-strike state and run configuration read from their files.

@@ -158,6 +158,17 @@ impl SpeedFilter {
     }
 }
 
+/// The `--speed-filter-hz` flag of fit, validate and montecarlo, checked.
+pub fn speed_filter_flag(hz: Option<f64>) -> Result<Option<SpeedFilter>, String> {
+    hz.map(|hz| SpeedFilter::new(hz, "--speed-filter-hz"))
+        .transpose()
+}
+
+/// How a report names the initial speeds' filter ("none" when unfiltered).
+pub fn speed_filter_text(hz: Option<f64>) -> String {
+    hz.map_or("none".into(), |hz| format!("{hz} Hz"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -279,14 +290,4 @@ mod tests {
         );
         assert!(f.check(200.0, "kin.mot").is_ok());
     }
-}
-/// The `--speed-filter-hz` flag of fit, validate and montecarlo, checked.
-pub fn speed_filter_flag(hz: Option<f64>) -> Result<Option<SpeedFilter>, String> {
-    hz.map(|hz| SpeedFilter::new(hz, "--speed-filter-hz"))
-        .transpose()
-}
-
-/// How a report names the initial speeds' filter ("none" when unfiltered).
-pub fn speed_filter_text(hz: Option<f64>) -> String {
-    hz.map_or("none".into(), |hz| format!("{hz} Hz"))
 }
