@@ -77,6 +77,12 @@ enum Command {
         /// strength than the reference model's sidestep).
         #[arg(long, default_value_t = 1.0)]
         strength: f64,
+        /// Strength law: each muscle's Fmax from this table of Fmax at a reference subject,
+        /// scaled by total muscle volume (mass x height regression) and height, instead of
+        /// the reference model's Fmax x mass/height (model/strength/rajagopal2016.yaml:
+        /// MRI muscle volumes of young adults, Rajagopal et al. 2016).
+        #[arg(long, value_name = "FILE")]
+        strength_table: Option<PathBuf>,
         /// The scaled model file to write.
         #[arg(short, long)]
         output: PathBuf,
@@ -132,6 +138,11 @@ enum Command {
         /// (zero-lag Butterworth); overrides the data set's speed_filter_hz.
         #[arg(long, value_name = "HZ")]
         speed_filter_hz: Option<f64>,
+        /// Model values to fit as well, as factors on the model file's (comma-separated):
+        /// `strength` (one Fmax factor per control group, 0.5-2.5), `sole` (contact
+        /// stiffness factor 0.25-4 and damping factor 0.05-4). Default: the paper's parameters only.
+        #[arg(long, value_name = "FAMILIES", default_value = "")]
+        free: String,
     },
     /// Validate a fit: Table 3, knee-load peaks, plots like Figs 4, 6 and 7, a Markdown report.
     Validate {
@@ -264,8 +275,16 @@ fn main() -> ExitCode {
             mass,
             height,
             strength,
+            strength_table,
             output,
-        } => stance::cli::scale_cmd::run(&model, mass, height, strength, &output),
+        } => stance::cli::scale_cmd::run(
+            &model,
+            mass,
+            height,
+            strength,
+            strength_table.as_deref(),
+            &output,
+        ),
         Command::Synth { out, trials, seed } => {
             let out = out.unwrap_or_else(bundled::synthetic_dir);
             stance::synth::run(&out, trials, seed)
@@ -286,8 +305,10 @@ fn main() -> ExitCode {
             checkpoint_every,
             quiet,
             speed_filter_hz,
-        } => {
+            free,
+        } => stance::simulation::scenario::Free::parse_list(&free).and_then(|free| {
             let opts = fit::FitOptions {
+                free,
                 method,
                 seed,
                 max_evaluations,
@@ -306,7 +327,7 @@ fn main() -> ExitCode {
             fit::run(&opts, &Terminal::new(quiet))
                 .map(|_| ())
                 .map_err(String::from)
-        }
+        }),
         Command::Validate {
             fit,
             dataset,

@@ -3,7 +3,7 @@
 //! Markdown report in a results folder.
 
 use crate::fit::problem::{rms_over_sd, simulated_variables, Problem};
-use crate::fit::run::{fit_speed_filter_note, fitted_parameters};
+use crate::fit::run::{fit_speed_filter_note, fitted_free, fitted_parameters};
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
 use crate::plot::{figure, panel, COLORS};
@@ -422,7 +422,8 @@ fn validate_with<D: Dynamics>(
     }
     let mut target = Target::new(trials).map_err(|e| format!("{}: {e}", dataset.display()))?;
     target.leave_out_locked(model, &ds.locked);
-    let problem = Problem::new(model, dynamics, &target, ds.run_config(model));
+    let free = fitted_free(fit_json)?;
+    let problem = Problem::new(model, dynamics, &target, ds.run_config(model)).free(&free);
     if x.len() != problem.scenario.layout.len() {
         return Err(format!(
             "the fit has {} parameters, the model needs {}",

@@ -125,3 +125,129 @@ pub fn strengthen(file: &mut ModelFile, source: &str, factor: f64) -> Result<(),
     }
     Ok(())
 }
+
+/// A strength law: each muscle's Fmax at a reference subject, scaled to another subject by
+/// a total-muscle-volume regression on mass x height (the file format of
+/// `model/strength/rajagopal2016.yaml`).
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StrengthTable {
+    pub description: String,
+    pub reference_subject: SubjectSpec,
+    pub total_volume_cm3: VolumeLaw,
+    /// Fmax (N) at the reference subject, by muscle name.
+    #[serde(rename = "fmax_N")]
+    pub fmax_n: std::collections::BTreeMap<String, f64>,
+}
+
+/// Total muscle volume V = per_kg_m x mass x height + constant, cm^3.
+#[derive(Debug, Clone, Copy, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VolumeLaw {
+    pub per_kg_m: f64,
+    pub constant: f64,
+}
+
+impl VolumeLaw {
+    pub fn volume(&self, mass_kg: f64, height_m: f64) -> f64 {
+        self.per_kg_m * mass_kg * height_m + self.constant
+    }
+}
+
+impl StrengthTable {
+    /// Reads and checks a strength table (`source` names it in errors).
+    pub fn from_yaml(text: &str, source: &str) -> Result<StrengthTable, ModelError> {
+        let fail = |line: Option<usize>, item: &str, message: String, hint: &str| ModelError {
+            kind: crate::ErrorKind::InvalidValue,
+            file: source.into(),
+            line,
+            item: item.into(),
+            message,
+            hint: hint.into(),
+        };
+        let t: StrengthTable = serde_yaml::from_str(text).map_err(|e| {
+            fail(
+                e.location().map(|l| l.line()),
+                "strength table",
+                e.to_string(),
+                "see model/strength/rajagopal2016.yaml for the format",
+            )
+        })?;
+        let s = t.reference_subject;
+        let v = t.total_volume_cm3.volume(s.mass_kg, s.height_m);
+        if !(s.mass_kg.is_finite() && s.mass_kg > 0.0 && s.height_m.is_finite() && s.height_m > 0.0)
+        {
+            return Err(fail(
+                None,
+                "reference_subject",
+                format!("mass {} kg, height {} m", s.mass_kg, s.height_m),
+                "give the reference subject's positive mass_kg and height_m",
+            ));
+        }
+        if !(v.is_finite() && v > 0.0) {
+            return Err(fail(
+                None,
+                "total_volume_cm3",
+                format!("gives {v} cm^3 at the reference subject"),
+                "give a regression with a positive volume",
+            ));
+        }
+        if let Some((name, f)) = t.fmax_n.iter().find(|(_, f)| !(f.is_finite() && **f > 0.0)) {
+            return Err(fail(
+                None,
+                &format!("fmax_N: {name}"),
+                format!("{f} is not a positive force"),
+                "give Fmax in N",
+            ));
+        }
+        Ok(t)
+    }
+
+    /// The factor on the table's Fmax for a subject: V(subject) / V(reference) (volume)
+    /// times reference height / height (fibre length follows height).
+    pub fn factor(&self, mass_kg: f64, height_m: f64) -> f64 {
+        let r = self.reference_subject;
+        let law = self.total_volume_cm3;
+        law.volume(mass_kg, height_m) / law.volume(r.mass_kg, r.height_m) * r.height_m / height_m
+    }
+}
+
+/// Sets every muscle's Fmax in `file` (a model of `mass_kg`, `height_m`) from `table`
+/// (read from `table_source`); every muscle of the model must be in the table, and every
+/// entry of the table must be a muscle of the model.
+pub fn apply_strength_table(
+    file: &mut ModelFile,
+    table: &StrengthTable,
+    table_source: &str,
+    mass_kg: f64,
+    height_m: f64,
+) -> Result<(), ModelError> {
+    let fail = |item: String, message: String, hint: String| ModelError {
+        kind: crate::ErrorKind::InvalidValue,
+        file: table_source.into(),
+        line: None,
+        item,
+        message,
+        hint,
+    };
+    let names: Vec<&str> = file.muscles.iter().map(|m| m.name.as_str()).collect();
+    if let Some(extra) = table.fmax_n.keys().find(|k| !names.contains(&k.as_str())) {
+        return Err(fail(
+            format!("fmax_N: {extra}"),
+            "is not a muscle of the model".into(),
+            format!("the model's muscles are: {}", names.join(", ")),
+        ));
+    }
+    let k = table.factor(mass_kg, height_m);
+    for m in &mut file.muscles {
+        let f = table.fmax_n.get(&m.name).ok_or_else(|| {
+            fail(
+                "fmax_N".into(),
+                format!("has no entry for the model's muscle '{}'", m.name),
+                "give every muscle of the model its Fmax at the reference subject".into(),
+            )
+        })?;
+        m.fmax = f * k;
+    }
+    Ok(())
+}

@@ -6,12 +6,14 @@ use std::path::Path;
 /// The largest `--strength`: a factor beyond this is a typo, not a subject.
 const MAX_STRENGTH: f64 = 1_000.0;
 
-/// Writes `model` scaled to `mass_kg` and `height_m`, every Fmax then times `strength`.
+/// Writes `model` scaled to `mass_kg` and `height_m`, every Fmax from `strength_table`'s
+/// law when given (else the proportional law), then times `strength`.
 pub fn run(
     model: &Path,
     mass_kg: f64,
     height_m: f64,
     strength: f64,
+    strength_table: Option<&Path>,
     output: &Path,
 ) -> Result<(), String> {
     use stance_model::limits::{SUBJECT_HEIGHT_M, SUBJECT_MASS_KG};
@@ -47,11 +49,34 @@ pub fn run(
     let m = crate::load_model(model)?;
     let mut scaled = stance_model::scale::scale(&m.file, &m.source, mass_kg, height_m)
         .map_err(|e| e.to_string())?;
+    let fmax_law = match strength_table {
+        None => "Fmax x mass/height".to_string(),
+        Some(path) => {
+            let source = path.display().to_string();
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("{source}: cannot read the strength table: {e}"))?;
+            let table = stance_model::scale::StrengthTable::from_yaml(&text, &source)
+                .map_err(|e| e.to_string())?;
+            stance_model::scale::apply_strength_table(
+                &mut scaled,
+                &table,
+                &source,
+                mass_kg,
+                height_m,
+            )
+            .map_err(|e| e.to_string())?;
+            format!(
+                "Fmax from {source} ({}) x {:.4} for this subject's muscle volume and height",
+                table.description,
+                table.factor(mass_kg, height_m)
+            )
+        }
+    };
     stance_model::scale::strengthen(&mut scaled, &m.source, strength).map_err(|e| e.to_string())?;
     let yaml = serde_yaml::to_string(&scaled)
         .map_err(|e| format!("cannot write the scaled model: {e}"))?;
     let header = format!(
-        "# {} scaled by `stance scale` to {mass_kg} kg, {height_m} m from {}.\n# Law: lengths x height ratio; masses x mass ratio; inertias x mass x height^2;\n# muscle lengths and moment arms x height ratio; Fmax x mass/height x strength {strength}; see model/src/scale.rs.\n",
+        "# {} scaled by `stance scale` to {mass_kg} kg, {height_m} m from {}.\n# Law: lengths x height ratio; masses x mass ratio; inertias x mass x height^2;\n# muscle lengths and moment arms x height ratio; {fmax_law}, x strength {strength}; see model/src/scale.rs.\n",
         m.name,
         model.display()
     );

@@ -1,7 +1,10 @@
 //! The fit's problem: the paper's cost J (Eq. 7) between a simulation of the fitted
 //! parameters and the measured target, and the fit's generic start.
 
-pub use crate::simulation::scenario::{Layout, Scenario, DAMPING_BOUNDS, STIFFNESS_BOUNDS};
+pub use crate::simulation::scenario::{
+    Free, Layout, Scenario, DAMPING_BOUNDS, SOLE_BOUNDS, SOLE_DAMPING_BOUNDS, STIFFNESS_BOUNDS,
+    STRENGTH_BOUNDS,
+};
 use crate::trials::{Target, MEASURED, SAMPLES};
 use stance_model::Model;
 use stance_runtime::config::{RunConfig, NODE_TIMES};
@@ -77,6 +80,12 @@ impl<'a, D: Dynamics> Problem<'a, D> {
         }
     }
 
+    /// The problem with the model-parameter families `free` fitted too.
+    pub fn free(mut self, free: &[Free]) -> Self {
+        self.scenario.layout = Layout::with_free(self.scenario.model, free);
+        self
+    }
+
     /// J of `x`; [`FAILED_COST`] when the simulation fails.
     pub fn cost(&self, sim: &mut Simulator<'_, D>, x: &[f64], out: &mut Trajectory) -> f64 {
         let s = &self.scenario;
@@ -94,12 +103,14 @@ impl<'a, D: Dynamics> Problem<'a, D> {
     }
 }
 
-/// A generic start: every stimulation 0.2, wobbling values mid-range (not the truth).
+/// A generic start: every stimulation 0.2, wobbling values mid-range (not the truth), freed
+/// model parameters at the model file's values.
 pub fn generic_start(layout: &Layout) -> Vec<f64> {
     let mut x = vec![0.2; NODE_TIMES.len() * layout.groups];
     for _ in &layout.wobbling {
         x.extend([40_000.0; 3]);
         x.extend([500.0; 3]);
     }
+    x.extend(layout.free_start());
     x
 }

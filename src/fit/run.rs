@@ -10,6 +10,7 @@ use crate::fit::optimize::{
 use crate::fit::problem::{generic_start, Problem, FAILED_COST};
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
+use crate::simulation::scenario::Free;
 use crate::simulation::Engine;
 use crate::trials::{
     read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED, SAMPLES,
@@ -44,6 +45,8 @@ pub struct FitOptions {
     pub population: Option<usize>,
     /// `--restarts`: CMA-ES restarts (see [`CmaesConfig::restarts`]; None: the default).
     pub restarts: Option<u32>,
+    /// `--free`: model-parameter families fitted beyond the paper's parameters.
+    pub free: Vec<Free>,
 }
 
 impl FitOptions {
@@ -63,6 +66,7 @@ impl FitOptions {
             speed_filter_hz: None,
             population: None,
             restarts: None,
+            free: Vec::new(),
         }
     }
 }
@@ -103,6 +107,7 @@ fn problem_description(opts: &FitOptions, dataset: &DatasetFile) -> String {
         "dataset": opts.dataset.display().to_string(),
         "speed_filter_hz": dataset.speed_filter_hz,
         "locked_coordinates": dataset.locked,
+        "free": opts.free,
         "file_contents_fnv1a64": contents,
     });
     serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
@@ -232,7 +237,8 @@ fn fit_with<D: Dynamics>(
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
     let mut target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     target.leave_out_locked(model, &dataset.locked);
-    let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
+    let problem =
+        Problem::new(model, dynamics, &target, dataset.run_config(model)).free(&opts.free);
     let layout = problem.scenario.layout.clone();
     let (lower, upper) = layout.bounds();
     std::fs::create_dir_all(&opts.out)
@@ -370,6 +376,7 @@ fn write_results<D: Dynamics>(
         "stop": outcome.stop,
         "seed": outcome.settings.seed,
         "optimizer": outcome,
+        "free": layout.free,
         "parameter_names": layout.names(model),
         "parameters": outcome.best_x,
     });
@@ -435,6 +442,23 @@ pub fn controls_yaml(model: &Model, cfg: &RunConfig, cost: f64, synthetic: bool)
         let _ = writeln!(s, "  {name}:\n    stiffness_N_per_m: [{:.3}, {:.3}, {:.3}]\n    damping_N_s_per_m: [{:.3}, {:.3}, {:.3}]", k[0], k[1], k[2], b[0], b[1], b[2]);
     }
     s
+}
+
+/// The model-parameter families a `fit.json` freed (none in a fit that predates them).
+pub fn fitted_free(fit: &Path) -> crate::Result<Vec<Free>> {
+    let text = std::fs::read_to_string(fit)
+        .map_err(|e| crate::Error::Input(format!("{}: cannot read: {e}", fit.display())))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| crate::Error::Input(format!("{}: not JSON: {e}", fit.display())))?;
+    match v.get("free") {
+        None | Some(serde_json::Value::Null) => Ok(vec![]),
+        Some(f) => serde_json::from_value(f.clone()).map_err(|e| {
+            crate::Error::Input(format!(
+                "{}: 'free' must list model-parameter families (strength, sole): {e}",
+                fit.display()
+            ))
+        }),
+    }
 }
 
 /// Reads the fit's parameters from its `fit.json`.

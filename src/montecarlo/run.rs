@@ -7,7 +7,7 @@
 
 use crate::bundled;
 use crate::fit::problem::Problem;
-use crate::fit::run::{fit_speed_filter_note, fitted_parameters};
+use crate::fit::run::{fit_speed_filter_note, fitted_free, fitted_parameters};
 use crate::hash::hash_f64;
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
@@ -149,7 +149,8 @@ fn run_with<D: Dynamics>(
         monitor.note(&format!("  import: {n}"));
     }
     let target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
-    let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
+    let free = fitted_free(&opts.fit)?;
+    let problem = Problem::new(model, dynamics, &target, dataset.run_config(model)).free(&free);
     let scenario = &problem.scenario;
     if x.len() != scenario.layout.len() {
         return Err(format!(
