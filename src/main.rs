@@ -161,6 +161,20 @@ enum Command {
         #[arg(long, value_name = "HZ")]
         speed_filter_hz: Option<f64>,
     },
+    /// Many subjects with one setting: scale, fit and validate each, then one table
+    /// (study.md, study.csv); resumable like the fit (see data/hamner2013/study.yaml).
+    Study {
+        /// The study file: reference model, strength law, fit setting, subjects.
+        study: PathBuf,
+        /// Results folder, one subfolder per subject (default results/study).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue each subject's fit from its checkpoint.
+        #[arg(long)]
+        resume: bool,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// The whole pipeline on the bundled SYNTHETIC sidestep: quick fit, validation, knee loads.
     Pipeline {
         /// Simulations the quick fit may use.
@@ -344,6 +358,21 @@ fn main() -> ExitCode {
         )
         .map(|_| ())
         .map_err(String::from),
+        Command::Study {
+            study,
+            out,
+            resume,
+            quiet,
+        } => {
+            let opts = stance::study::StudyOptions {
+                study,
+                out: out.unwrap_or_else(|| PathBuf::from("results/study")),
+                resume,
+            };
+            stance::study::run(&opts, &Terminal::new(quiet))
+                .map(|md| println!("study: {}", md.display()))
+                .map_err(String::from)
+        }
         Command::Pipeline {
             max_evaluations,
             method,

@@ -351,6 +351,56 @@ fn plots(out: &Path, target: &Target, v: &Validation, synthetic: bool) -> Result
     )
 }
 
+/// The numbers of the report for programs (`stance study` reads them): J, limit, Table 3
+/// and the knee-load peaks with their times, in SI units (RMS/SD dimensionless).
+fn summary_json(
+    target: &Target,
+    v: &Validation,
+    ds: &DatasetFile,
+    dataset: &Path,
+    fit_json: &Path,
+) -> String {
+    let limit = target.validity_limit();
+    let rows: Vec<serde_json::Value> = v
+        .rows
+        .iter()
+        .enumerate()
+        .filter_map(|(j, row)| {
+            row.map(|x| {
+                serde_json::json!({
+                    "variable": MEASURED[j],
+                    "sd": target.sd[j],
+                    "rms_fit_over_sd": x.fit,
+                    "rms_pred_over_sd_200ms": x.pred_200,
+                    "rms_pred_over_sd_100ms": x.pred_100,
+                })
+            })
+        })
+        .collect();
+    let peaks = crate::simulation::study_peaks(&v.traj).map(|p| {
+        ["anterior_drawer_N", "valgus_moment_Nm", "internal_rotation_moment_Nm"]
+            .iter()
+            .zip(p)
+            .map(|(name, pk)| serde_json::json!({"load": name, "peak": pk.value, "time_ms": pk.time_ms}))
+            .collect::<Vec<_>>()
+    });
+    let value = serde_json::json!({
+        "data": if ds.synthetic { "SYNTHETIC" } else { "measured" },
+        "dataset": dataset.display().to_string(),
+        "fit": fit_json.display().to_string(),
+        "trials": target.trials.len(),
+        "cost_J": v.cost,
+        "validity_limit": limit,
+        "valid": v.cost < limit,
+        "variables_within_2sd": v.rows.iter().flatten().filter(|x| x.fit < 2.0).count(),
+        "variables": v.rows.iter().flatten().count(),
+        "table3": rows,
+        "knee_peaks": peaks,
+        "failed_predictions": v.failed_predictions,
+    });
+    serde_json::to_string_pretty(&value).expect("JSON values serialise") + "\n"
+}
+
 fn table_csv(v: &Validation) -> String {
     let mut s =
         "variable,rms_fit_over_sd,rms_pred_over_sd_200ms,rms_pred_over_sd_100ms\n".to_string();
@@ -435,6 +485,10 @@ fn validate_with<D: Dynamics>(
     std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
     plots(out, &target, &v, ds.synthetic)?;
     write_atomic(&out.join("table3.csv"), table_csv(&v))?;
+    write_atomic(
+        &out.join("validation.json"),
+        summary_json(&target, &v, &ds, dataset, fit_json),
+    )?;
     let report_path = out.join("report.md");
     write_atomic(
         &report_path,
