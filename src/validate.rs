@@ -10,7 +10,8 @@ use crate::plot::{figure, panel, COLORS};
 use crate::simulation::knee_peaks;
 use crate::simulation::Engine;
 use crate::trials::{
-    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED, SAMPLES,
+    grf_filter_text, read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target,
+    MEASURED, SAMPLES,
 };
 use plotters::prelude::*;
 use stance_model::Model;
@@ -50,7 +51,7 @@ pub fn validate<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64]) -> crate::Resu
             context: "the fitted simulation from the trials' mean heel strike".into(),
             source: e,
         })?;
-    let fitted = simulated_variables(model, &traj);
+    let fitted = simulated_variables(model, &traj, target.grf_filter.as_ref());
     let cost = crate::fit::problem::cost(target, &fitted);
     let mut sq = vec![vec![0.0; SAMPLES]; MEASURED.len()];
     let mut n = 0.0;
@@ -61,7 +62,7 @@ pub fn validate<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64]) -> crate::Resu
             failed.push(format!("{}: {e}", trial.label));
             continue;
         }
-        let s = simulated_variables(model, &pred);
+        let s = simulated_variables(model, &pred, target.grf_filter.as_ref());
         for j in 0..MEASURED.len() {
             for i in 0..SAMPLES {
                 sq[j][i] += (trial.values[j][i] - s[j][i]).powi(2);
@@ -157,10 +158,11 @@ pub fn report(
     };
     let _ = writeln!(
         r,
-        "# Validation of the fitted simulation\n\nData: {source}: {label}, {} trials. Model: {}. Initial speeds: central differences of the kinematics; low-pass filter (zero-lag Butterworth): {}. Coordinates held locked in every simulation: {}.\n",
+        "# Validation of the fitted simulation\n\nData: {source}: {label}, {} trials. Model: {}. Initial speeds: central differences of the kinematics; low-pass filter (zero-lag Butterworth): {}. Simulated GRF filtered before comparison (fit and prediction curves, Table 3): {}. Coordinates held locked in every simulation: {}.\n",
         target.trials.len(),
         model.name,
         speed_filter_text(speed_filter_hz),
+        grf_filter_text(ds.grf_filter.as_ref()),
         ds.locked_text()
     );
     let limit = target.validity_limit();
@@ -422,6 +424,7 @@ fn validate_with<D: Dynamics>(
     }
     let mut target = Target::new(trials).map_err(|e| format!("{}: {e}", dataset.display()))?;
     target.leave_out_locked(model, &ds.locked);
+    target.grf_filter = ds.grf_filter;
     let problem = Problem::new(model, dynamics, &target, ds.run_config(model));
     if x.len() != problem.scenario.layout.len() {
         return Err(format!(

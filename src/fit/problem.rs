@@ -2,20 +2,40 @@
 //! parameters and the measured target, and the fit's generic start.
 
 pub use crate::simulation::scenario::{Layout, Scenario, DAMPING_BOUNDS, STIFFNESS_BOUNDS};
-use crate::trials::{Target, MEASURED, SAMPLES};
+use crate::trials::{Before, GrfFilter, Target, MEASURED, SAMPLES};
 use stance_model::Model;
 use stance_runtime::config::{RunConfig, NODE_TIMES};
 use stance_runtime::simulate::{Simulator, Trajectory};
 use stance_runtime::Dynamics;
 
-/// The simulated values of the measured variables at 1..200 ms, in [`MEASURED`] order.
-pub fn simulated_variables(model: &Model, traj: &Trajectory) -> Vec<Vec<f64>> {
+/// The simulated values of the measured variables at 1..200 ms, in [`MEASURED`] order;
+/// with `grf_filter` (the target's, [`Target::grf_filter`]) the three GRF components are
+/// low-passed first, over the whole simulation from heel strike (zero force before it,
+/// since the foot was in the air), at the simulation's output rate.
+pub fn simulated_variables(
+    model: &Model,
+    traj: &Trajectory,
+    grf_filter: Option<&GrfFilter>,
+) -> Vec<Vec<f64>> {
     let nq = model.nq();
     let coords: Vec<Option<usize>> = MEASURED.iter().map(|m| model.coordinate_index(m)).collect();
+    let filtered: Vec<Vec<f64>> = match grf_filter {
+        Some(f) if traj.len() > 1 => {
+            let sample_hz = 1.0 / (traj.time[1] - traj.time[0]);
+            (0..3)
+                .map(|j| {
+                    let x: Vec<f64> = (0..traj.len()).map(|s| traj.grf[3 * s + j]).collect();
+                    f.apply(&x, sample_hz, Before::Rest)
+                })
+                .collect()
+        }
+        _ => vec![],
+    };
     (0..MEASURED.len())
         .map(|j| {
             (1..=SAMPLES)
                 .map(|s| match (j, coords[j]) {
+                    (0..=2, _) if !filtered.is_empty() => filtered[j][s],
                     (0..=2, _) => traj.grf[3 * s + j],
                     (_, Some(c)) => traj.q[nq * s + c],
                     _ => f64::NAN,
@@ -82,7 +102,10 @@ impl<'a, D: Dynamics> Problem<'a, D> {
         let s = &self.scenario;
         match s.simulate(sim, x, &self.q0, &self.u0, out) {
             Ok(()) => {
-                let j = cost(self.target, &simulated_variables(s.model, out));
+                let j = cost(
+                    self.target,
+                    &simulated_variables(s.model, out, self.target.grf_filter.as_ref()),
+                );
                 if j.is_finite() {
                     j
                 } else {

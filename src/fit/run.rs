@@ -98,13 +98,17 @@ fn problem_description(opts: &FitOptions, dataset: &DatasetFile) -> String {
         .iter()
         .map(|f| format!("{}: {}", f.display(), content_hash(f)))
         .collect();
-    let v = json!({
+    let mut v = json!({
         "model": opts.model.display().to_string(),
         "dataset": opts.dataset.display().to_string(),
         "speed_filter_hz": dataset.speed_filter_hz,
         "locked_coordinates": dataset.locked,
         "file_contents_fnv1a64": contents,
     });
+    // Only with a filter, so that fits begun before the key existed resume.
+    if let Some(f) = dataset.grf_filter {
+        v["grf_filter"] = json!(f);
+    }
     serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
 }
 
@@ -232,6 +236,7 @@ fn fit_with<D: Dynamics>(
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
     let mut target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     target.leave_out_locked(model, &dataset.locked);
+    target.grf_filter = dataset.grf_filter;
     let problem = Problem::new(model, dynamics, &target, dataset.run_config(model));
     let layout = problem.scenario.layout.clone();
     let (lower, upper) = layout.bounds();
@@ -357,6 +362,7 @@ fn write_results<D: Dynamics>(
         "dataset": opts.dataset.display().to_string(),
         "dataset_description": description,
         "speed_filter_hz": dataset.speed_filter_hz,
+        "grf_filter": dataset.grf_filter,
         "locked_coordinates": dataset.lock,
         "import_notes": dataset.import_notes,
         "model": opts.model.display().to_string(),

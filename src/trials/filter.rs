@@ -1,5 +1,6 @@
-//! Zero-lag Butterworth low-pass (forward and backward) of the kinematics behind the heel-strike speeds.
+//! Zero-lag Butterworth low-passes: of the kinematics behind the heel-strike speeds, and of the simulated GRF.
 
+use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, SQRT_2};
 
 /// Cutoff periods of reflected signal added before and after a series, so that the
@@ -31,11 +32,17 @@ impl Biquad {
     /// prewarped cutoff, corrected by [`cutoff_correction`] for 2 passes).
     fn double_pass_butterworth(cutoff_hz: f64, sample_hz: f64) -> Biquad {
         let w = (PI * cutoff_hz / sample_hz).tan() / cutoff_correction(2);
-        let d = 1.0 + SQRT_2 * w + w * w;
+        Biquad::low_pass(w, SQRT_2)
+    }
+
+    /// The bilinear transform of w^2 / (s^2 + k w s + w^2), `w` the prewarped cutoff
+    /// (tan of pi f / f_s) and `k` = 1/Q (sqrt 2 for a 2nd-order Butterworth).
+    fn low_pass(w: f64, k: f64) -> Biquad {
+        let d = 1.0 + k * w + w * w;
         Biquad {
             a0: w * w / d,
             b1: 2.0 * (1.0 - w * w) / d,
-            b2: -(1.0 - SQRT_2 * w + w * w) / d,
+            b2: -(1.0 - k * w + w * w) / d,
         }
     }
 
@@ -167,6 +174,192 @@ pub fn speed_filter_flag(hz: Option<f64>) -> Result<Option<SpeedFilter>, String>
 /// How a report names the initial speeds' filter ("none" when unfiltered).
 pub fn speed_filter_text(hz: Option<f64>) -> String {
     hz.map_or("none".into(), |hz| format!("{hz} Hz"))
+}
+
+/// A 1st-order low-pass y[n] = a0 (x[n] + x[n-1]) + b1 y[n-1]: the bilinear transform of
+/// w / (s + w), `w` the prewarped cutoff.
+#[derive(Debug, Clone, Copy)]
+struct FirstOrder {
+    a0: f64,
+    b1: f64,
+}
+
+impl FirstOrder {
+    fn low_pass(w: f64) -> FirstOrder {
+        FirstOrder {
+            a0: w / (1.0 + w),
+            b1: (1.0 - w) / (1.0 + w),
+        }
+    }
+
+    /// One causal pass, started in the steady state of the line through the first two
+    /// samples (delay at zero frequency (a0 + b1) / (2 a0) samples), as [`Biquad::pass`].
+    fn pass(&self, x: &[f64]) -> Vec<f64> {
+        let slope = x[1] - x[0];
+        let lag = slope * (self.a0 + self.b1) / (2.0 * self.a0);
+        let mut x1 = x[0] - slope;
+        let mut y1 = x1 - lag;
+        x.iter()
+            .map(|&v| {
+                let y = self.a0 * (v + x1) + self.b1 * y1;
+                (x1, y1) = (v, y);
+                y
+            })
+            .collect()
+    }
+}
+
+/// One section of a Butterworth cascade.
+#[derive(Debug, Clone, Copy)]
+enum Section {
+    First(FirstOrder),
+    Second(Biquad),
+}
+
+impl Section {
+    fn pass(&self, x: &[f64]) -> Vec<f64> {
+        match self {
+            Section::First(f) => f.pass(x),
+            Section::Second(b) => b.pass(x),
+        }
+    }
+}
+
+/// Orders that [`GrfFilter`] supports: the order of the whole forward-backward filter's
+/// magnitude response, twice the order of the Butterworth run in each direction.
+pub const GRF_FILTER_ORDERS: [u32; 3] = [2, 4, 8];
+
+/// What comes before the first sample of a series that [`GrfFilter::apply`] filters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Before {
+    /// Zeros: the series starts at rest (a simulated ground reaction force starts at heel
+    /// strike, and the foot was in the air before it).
+    Rest,
+    /// Odd reflection about the first sample, as [`filtfilt`] pads (a line continues).
+    Reflection,
+}
+
+/// A data set's `grf_filter: {order, cutoff_hz}`: the zero-lag Butterworth low-pass that
+/// the measured ground reaction force went through, applied to the simulated force before
+/// it is compared with the data (fit cost, validation), so that both are smoothed alike.
+///
+/// `order` is the order of the whole forward-backward filter's magnitude response, as
+/// Winter (2009) and most laboratories state it: 4 is one 2nd-order Butterworth pass
+/// forward and one backward (the biquad of [`filtfilt`]); 2 is a 1st-order pass each way;
+/// 8 a 4th-order pass each way (two biquads), which is what scipy's
+/// `filtfilt(*butter(4, ...))` is, and so what `analysis/REPORT.md` section 1 calls
+/// "BW4". `cutoff_hz` is where the whole filter is -3 dB (amplitude 1/sqrt 2): each pass
+/// is designed for the cutoff divided by [`butterworth_correction`] (Winter's correction,
+/// 0.802 for order 4). REPORT.md's cutoffs are scipy's, -6 dB for the forward-backward
+/// filter: scipy's fc is this cutoff / (sqrt 2 - 1)^(1/order).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrfFilter {
+    pub order: u32,
+    pub cutoff_hz: f64,
+}
+
+/// The cutoff correction of a Butterworth of order `pass_order` run `passes` times:
+/// (2^(1/passes) - 1)^(1 / (2 pass_order)); [`cutoff_correction`] is the 2nd-order case.
+/// With it, the whole filter's amplitude at the cutoff is exactly 1/sqrt 2 (the bilinear
+/// transform keeps the Butterworth shape in prewarped frequency).
+pub fn butterworth_correction(pass_order: u32, passes: u32) -> f64 {
+    (2f64.powf(1.0 / f64::from(passes)) - 1.0).powf(1.0 / f64::from(2 * pass_order))
+}
+
+impl GrfFilter {
+    /// Checks the order and that the cutoff is a finite number of Hz between 0 and the
+    /// Nyquist frequency of `sample_hz`; `source` names the key (`FILE: grf_filter`).
+    pub fn check(&self, source: &str, sample_hz: f64) -> Result<(), String> {
+        if !GRF_FILTER_ORDERS.contains(&self.order) {
+            return Err(format!(
+                "{source}: order {} is not supported; give 2, 4 or 8, the order of the whole forward-backward filter (4: a 2nd-order Butterworth forward and backward)",
+                self.order
+            ));
+        }
+        let nyquist = 0.5 * sample_hz;
+        let c = self.cutoff_hz;
+        if !(c.is_finite() && c > 0.0 && c < nyquist) {
+            return Err(format!(
+                "{source}: cutoff_hz {c} must be a number of Hz above 0 and below {} Hz, the Nyquist frequency of the simulated force's {} Hz samples (the Hamner GRF fits 26-38 Hz, analysis/REPORT.md section 1)",
+                hz(nyquist),
+                hz(sample_hz)
+            ));
+        }
+        Ok(())
+    }
+
+    /// The Butterworth sections of one pass at `sample_hz`.
+    fn sections(&self, sample_hz: f64) -> Vec<Section> {
+        let n = self.order / 2;
+        let w = (PI * self.cutoff_hz / sample_hz).tan() / butterworth_correction(n, 2);
+        if n == 1 {
+            return vec![Section::First(FirstOrder::low_pass(w))];
+        }
+        // The pole pairs of an even-order Butterworth: s^2 + 2 cos(theta) s + 1.
+        (0..n / 2)
+            .map(|i| {
+                let theta = f64::from(2 * i + 1) * PI / f64::from(2 * n);
+                Section::Second(Biquad::low_pass(w, 2.0 * theta.cos()))
+            })
+            .collect()
+    }
+
+    /// The whole filter's amplitude at `f_hz` (closed form): 1 / (1 + (tan(pi f / f_s) /
+    /// w)^order), `w` the prewarped, corrected cutoff of one pass.
+    pub fn amplitude(&self, f_hz: f64, sample_hz: f64) -> f64 {
+        let n = self.order / 2;
+        let w = (PI * self.cutoff_hz / sample_hz).tan() / butterworth_correction(n, 2);
+        let r = (PI * f_hz / sample_hz).tan() / w;
+        1.0 / (1.0 + r.powi(self.order as i32))
+    }
+
+    /// `x`, sampled at `sample_hz`, low-passed forward and backward (zero phase). Before the
+    /// first sample come [`PAD_PERIODS`] cutoff periods of `before`; after the last, as many
+    /// of odd reflection about it (a series cut while it still changes, as a simulation
+    /// 200 ms into stance is). Needs a checked filter ([`GrfFilter::check`]).
+    pub fn apply(&self, x: &[f64], sample_hz: f64, before: Before) -> Vec<f64> {
+        if x.len() < 2 {
+            return x.to_vec();
+        }
+        let pad = (PAD_PERIODS * sample_hz / self.cutoff_hz).ceil() as usize;
+        let mut v = reflect_start(x.iter().rev().copied().collect(), pad);
+        v.reverse();
+        let v = match before {
+            Before::Rest => [vec![0.0; pad], v].concat(),
+            Before::Reflection => reflect_start(v, pad),
+        };
+        let sections = self.sections(sample_hz);
+        let mut y = v;
+        for s in &sections {
+            y = s.pass(&y);
+        }
+        y.reverse();
+        for s in &sections {
+            y = s.pass(&y);
+        }
+        y.reverse();
+        y[pad..pad + x.len()].to_vec()
+    }
+
+    /// How reports name it.
+    pub fn text(&self) -> String {
+        format!(
+            "zero-lag Butterworth of order {} ({} order forward and backward), -3 dB at {} Hz",
+            self.order,
+            match self.order {
+                2 => "1st",
+                4 => "2nd",
+                _ => "4th",
+            },
+            hz(self.cutoff_hz)
+        )
+    }
+}
+
+/// How a report names a data set's GRF filter ("none" when there is none).
+pub fn grf_filter_text(f: Option<&GrfFilter>) -> String {
+    f.map_or("none".into(), GrfFilter::text)
 }
 
 #[cfg(test)]

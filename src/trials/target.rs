@@ -1,7 +1,7 @@
 //! Measured trials to a fitting target: stance detection, 1 ms resampling, initial states,
 //! ensemble mean and between-trial SD of the paper's 12 measured variables.
 
-use super::filter::SpeedFilter;
+use super::filter::{GrfFilter, SpeedFilter};
 use crate::io::table::{interpolate, Table};
 use serde::Deserialize;
 use stance_model::{AxisKind, Model};
@@ -653,6 +653,9 @@ pub struct Target {
     /// Variables left out of the cost, with the reason.
     pub excluded: Vec<(usize, String)>,
     pub trials: Vec<Trial>,
+    /// The low-pass that simulated GRF goes through before it is compared with this
+    /// target (the data set's `grf_filter`; None from [`Target::new`], set by the run).
+    pub grf_filter: Option<GrfFilter>,
 }
 
 impl Target {
@@ -712,6 +715,7 @@ impl Target {
             sd,
             excluded,
             trials,
+            grf_filter: None,
         })
     }
 
@@ -751,6 +755,10 @@ impl Target {
 /// are never filtered. Left out (the default), the speeds are differences of the data as
 /// read, as in the paper.
 ///
+/// `grf_filter` (optional, `{order, cutoff_hz}`, see [`GrfFilter`]): the zero-lag
+/// Butterworth low-pass the measured GRF went through; the simulated GRF (all three
+/// components) is filtered alike before the fit's cost and the validation compare it.
+///
 /// `lock` (optional): model coordinates that every simulation of this data set holds at
 /// the heel-strike value with zero speed ([`RunConfig::locked`]), for joints that the
 /// data's own model did not move (OpenSim IK often locks the subtalar joint).
@@ -767,6 +775,10 @@ pub struct DatasetFile {
     /// After [`read_dataset_with`], the cutoff used (the override when one was given).
     #[serde(default)]
     pub speed_filter_hz: Option<f64>,
+    /// The low-pass of the simulated GRF before comparison; None: compared as simulated.
+    /// Checked by [`read_dataset_with`].
+    #[serde(default)]
+    pub grf_filter: Option<GrfFilter>,
     /// Names of the coordinates to hold locked; after [`read_dataset_with`], in model
     /// order, each once.
     #[serde(default)]
@@ -777,8 +789,8 @@ pub struct DatasetFile {
     /// What the import decided, one line each (set by [`read_dataset_with`]): the stance
     /// detection rule (threshold, minimum duration), the tables' header notes, per file pair
     /// its mapping, what it picked and which stances were used, not picked or skipped, and
-    /// why each skipped one was; for a run to print and record (`fit.json`
-    /// `import_notes`).
+    /// why each skipped one was, and the GRF filter when there is one; for a run to print
+    /// and record (`fit.json` `import_notes`).
     #[serde(skip)]
     pub import_notes: Vec<String>,
     /// Every stance found, file pair by file pair, with what became of it (set by
@@ -913,6 +925,9 @@ fn dataset_text(
         (None, None) => None,
     };
     ds.speed_filter_hz = filter.as_ref().map(|f| f.cutoff_hz);
+    if let Some(f) = &ds.grf_filter {
+        f.check(&format!("{file}: grf_filter"), 1.0 / SAMPLE_DT)?;
+    }
     ds.locked = resolve_locks(model, &ds.lock, &file)?;
     // One spelling for every record of the run (fit.json, run.json, reports): model order,
     // each name once, so that reordering the file's list changes nothing downstream.
@@ -931,6 +946,15 @@ fn dataset_text(
     let mut own: BTreeMap<String, Mapping> = BTreeMap::new();
     let mut trials = vec![];
     let mut notes = vec![detection_rule()];
+    // Only a filter that is there gets a note, so that the notes (and fit.json) of data sets
+    // without the key stay as they were.
+    if let Some(f) = &ds.grf_filter {
+        notes.push(format!(
+            "GRF filter: the simulated ground reaction force (x, y, z) goes through a {} at its {:.0} ms samples before it is compared with the data (fit cost, validation), as the measured force did; zero force before heel strike, odd reflection after the last sample",
+            f.text(),
+            SAMPLE_DT * 1e3
+        ));
+    }
     let mut stances = vec![];
     let mut none = vec![];
     for (n, pair) in ds.trials.iter().enumerate() {
