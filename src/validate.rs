@@ -10,8 +10,8 @@ use crate::plot::{figure, panel, COLORS};
 use crate::simulation::knee_peaks;
 use crate::simulation::Engine;
 use crate::trials::{
-    grf_filter_text, read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target,
-    MEASURED, SAMPLES,
+    grf_filter_text, read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile,
+    HeelStrikeSpeeds, Target, MEASURED, SAMPLES,
 };
 use plotters::prelude::*;
 use stance_model::Model;
@@ -158,9 +158,14 @@ pub fn report(
     };
     let _ = writeln!(
         r,
-        "# Validation of the fitted simulation\n\nData: {source}: {label}, {} trials. Model: {}. Initial speeds: central differences of the kinematics; low-pass filter (zero-lag Butterworth): {}. Simulated GRF filtered before comparison (fit and prediction curves, Table 3): {}. Coordinates held locked in every simulation: {}.\n",
+        "# Validation of the fitted simulation\n\nData: {source}: {label}, {} trials. Model: {}. Initial speeds: {}; low-pass filter (zero-lag Butterworth): {}. Simulated GRF filtered before comparison (fit and prediction curves, Table 3): {}. Coordinates held locked in every simulation: {}.\n",
         target.trials.len(),
         model.name,
+        match ds.heel_strike_speeds {
+            HeelStrikeSpeeds::Central => "central differences of the kinematics",
+            HeelStrikeSpeeds::Spline =>
+                "derivative of a cubic spline through the kinematics at the exact heel-strike time",
+        },
         speed_filter_text(speed_filter_hz),
         grf_filter_text(ds.grf_filter.as_ref()),
         ds.locked_text()

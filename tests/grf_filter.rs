@@ -336,3 +336,76 @@ fn a_misspelt_or_missing_field_is_refused_with_its_line() {
         assert!(e.contains(says), "{v}: {e}");
     }
 }
+
+#[test]
+fn a_fit_records_the_keys_and_its_cost_and_validation_use_the_filter() {
+    let ds = dataset_with(
+        "fit",
+        "grf_filter: {order: 8, cutoff_hz: 30}\nheel_strike_speeds: spline",
+    );
+    let out = ds.parent().unwrap().join("fit");
+    let opts = stance::fit::FitOptions {
+        method: "cmaes".into(),
+        max_evaluations: 40,
+        checkpoint_every: 1000,
+        ..stance::fit::FitOptions::new(root().join("model/mclean2003.yaml"), ds.clone(), out)
+    };
+    let fit_json = stance::fit::run(&opts, &stance::monitor::Silent).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&fit_json).unwrap()).unwrap();
+    assert_eq!(
+        v["grf_filter"],
+        serde_json::json!({"order": 8, "cutoff_hz": 30.0})
+    );
+    assert_eq!(v["heel_strike_speeds"], "spline");
+    let problem_file = fit_json.parent().unwrap().join("fit_problem.json");
+    let p: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(problem_file).unwrap()).unwrap();
+    assert_eq!(p["grf_filter"]["order"], 8);
+    assert_eq!(p["heel_strike_speeds"], "spline");
+    // The fit's J is the filtered cost of its parameters from the spline speeds.
+    let x: Vec<f64> = v["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let model = model();
+    let (file, _, trials) = read_dataset(&model, &ds).unwrap();
+    let mut target = Target::new(trials).unwrap();
+    // The fit's own engine, so that J agrees to rounding.
+    let engine = stance::simulation::Engine::for_model(&model);
+    let problem = Problem::new(&model, &engine, &target, file.run_config(&model));
+    let s = &problem.scenario;
+    let raw_j = problem.cost(&mut s.simulator(), &x, &mut Trajectory::default());
+    target.grf_filter = file.grf_filter;
+    let problem = Problem::new(&model, &engine, &target, file.run_config(&model));
+    let s = &problem.scenario;
+    let j = problem.cost(&mut s.simulator(), &x, &mut Trajectory::default());
+    let fit_j = v["cost_J"].as_f64().unwrap();
+    // (A fresh simulator reproduces fit.json's J only to about 1e-6, with or without these
+    // keys: the fit reuses each thread's simulator from one candidate to the next.)
+    assert!((j - fit_j).abs() <= 1e-5 * fit_j, "J {j}, fit.json {fit_j}");
+    assert!(
+        (raw_j - fit_j).abs() > 1e-3 * fit_j,
+        "the filter should change J: {raw_j} unfiltered, {fit_j} by the fit"
+    );
+    // Validation of that fit reports the same J.
+    let report = stance::validate::run(
+        &root().join("model/mclean2003.yaml"),
+        &ds,
+        &fit_json,
+        &ds.parent().unwrap().join("validate"),
+        None,
+        &stance::monitor::Silent,
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(report).unwrap();
+    let reported = text
+        .split("fitted simulation is J = ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .unwrap();
+    assert_eq!(reported, format!("{fit_j:.0}"));
+    let _ = std::fs::remove_dir_all(ds.parent().unwrap());
+}

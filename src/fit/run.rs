@@ -12,7 +12,8 @@ use crate::io::write_atomic;
 use crate::monitor::Monitor;
 use crate::simulation::Engine;
 use crate::trials::{
-    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED, SAMPLES,
+    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, HeelStrikeSpeeds, Target,
+    MEASURED, SAMPLES,
 };
 use rayon::prelude::*;
 use serde_json::json;
@@ -105,7 +106,10 @@ fn problem_description(opts: &FitOptions, dataset: &DatasetFile) -> String {
         "locked_coordinates": dataset.locked,
         "file_contents_fnv1a64": contents,
     });
-    // Only with a filter, so that fits begun before the key existed resume.
+    // Only when not the defaults, so that fits begun before these keys existed resume.
+    if dataset.heel_strike_speeds != HeelStrikeSpeeds::Central {
+        v["heel_strike_speeds"] = json!(dataset.heel_strike_speeds.as_str());
+    }
     if let Some(f) = dataset.grf_filter {
         v["grf_filter"] = json!(f);
     }
@@ -362,6 +366,7 @@ fn write_results<D: Dynamics>(
         "dataset": opts.dataset.display().to_string(),
         "dataset_description": description,
         "speed_filter_hz": dataset.speed_filter_hz,
+        "heel_strike_speeds": dataset.heel_strike_speeds.as_str(),
         "grf_filter": dataset.grf_filter,
         "locked_coordinates": dataset.lock,
         "import_notes": dataset.import_notes,

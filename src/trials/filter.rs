@@ -1,4 +1,4 @@
-//! Zero-lag Butterworth low-passes: of the kinematics behind the heel-strike speeds, and of the simulated GRF.
+//! Zero-lag Butterworth low-passes (kinematics behind the heel-strike speeds, simulated GRF) and the cubic spline behind the spline heel-strike speeds.
 
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, SQRT_2};
@@ -360,6 +360,111 @@ impl GrfFilter {
 /// How a report names a data set's GRF filter ("none" when there is none).
 pub fn grf_filter_text(f: Option<&GrfFilter>) -> String {
     f.map_or("none".into(), GrfFilter::text)
+}
+
+/// A not-a-knot cubic spline through samples (t_i, y_i), for derivatives between them.
+///
+/// Not-a-knot (the third derivative is continuous at the second and the last but one
+/// sample), not natural: a natural spline forces y'' = 0 at the ends, which a joint angle
+/// in mid-swing or stance does not have, so its derivative errs by O(h) within a few
+/// samples of them; not-a-knot reproduces any cubic exactly and its derivative errs by
+/// O(h^3) everywhere (scipy's `CubicSpline` default, which `analysis/REPORT.md` section
+/// 4 used).
+#[derive(Debug, Clone)]
+pub struct CubicSpline {
+    t: Vec<f64>,
+    y: Vec<f64>,
+    /// dy/dt at each sample.
+    slope: Vec<f64>,
+}
+
+impl CubicSpline {
+    /// The spline through `y` at strictly increasing times `t` (at least 2 samples; with
+    /// 2 it is the line, with 3 the parabola through them).
+    pub fn new(t: &[f64], y: &[f64]) -> Result<CubicSpline, String> {
+        let n = t.len();
+        if n != y.len() || n < 2 {
+            return Err(format!(
+                "a spline needs at least 2 samples and a value per time ({} times, {} values)",
+                n,
+                y.len()
+            ));
+        }
+        if let Some(w) = t
+            .windows(2)
+            .find(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+        {
+            return Err(format!(
+                "a spline needs increasing times: {} then {}",
+                w[0], w[1]
+            ));
+        }
+        let h: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+        let d: Vec<f64> = (0..n - 1).map(|i| (y[i + 1] - y[i]) / h[i]).collect();
+        let slope = match n {
+            2 => vec![d[0]; 2],
+            3 => {
+                let c = (d[1] - d[0]) / (t[2] - t[0]);
+                t.iter()
+                    .map(|&x| d[0] + c * (2.0 * x - t[0] - t[1]))
+                    .collect()
+            }
+            _ => not_a_knot_slopes(&h, &d),
+        };
+        Ok(CubicSpline {
+            t: t.to_vec(),
+            y: y.to_vec(),
+            slope,
+        })
+    }
+
+    /// dy/dt at `at` (the end pieces extended beyond the samples).
+    pub fn derivative(&self, at: f64) -> f64 {
+        let n = self.t.len();
+        let k = self.t.partition_point(|&x| x <= at).clamp(1, n - 1) - 1;
+        let h = self.t[k + 1] - self.t[k];
+        let s = (at - self.t[k]) / h;
+        // Derivatives of the cubic Hermite basis on [t_k, t_k+1].
+        let dy = 6.0 * s * (1.0 - s) / h * (self.y[k + 1] - self.y[k]);
+        dy + (1.0 - 4.0 * s + 3.0 * s * s) * self.slope[k] + s * (3.0 * s - 2.0) * self.slope[k + 1]
+    }
+}
+
+/// The slopes of the not-a-knot spline (4 samples or more) from the steps `h` and the
+/// secant slopes `d`: the tridiagonal system of C2 continuity, its first and last rows
+/// the not-a-knot conditions (as scipy's `CubicSpline`), solved by elimination (the
+/// system is diagonally dominant but for the end rows, whose pivots stay well away from 0
+/// for steps of similar size).
+fn not_a_knot_slopes(h: &[f64], d: &[f64]) -> Vec<f64> {
+    let n = h.len() + 1;
+    let (mut sub, mut diag, mut sup, mut rhs) =
+        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let first = h[0] + h[1];
+    diag[0] = h[1];
+    sup[0] = first;
+    rhs[0] = ((h[0] + 2.0 * first) * h[1] * d[0] + h[0] * h[0] * d[1]) / first;
+    for i in 1..n - 1 {
+        sub[i] = h[i];
+        diag[i] = 2.0 * (h[i - 1] + h[i]);
+        sup[i] = h[i - 1];
+        rhs[i] = 3.0 * (h[i] * d[i - 1] + h[i - 1] * d[i]);
+    }
+    let last = h[n - 3] + h[n - 2];
+    sub[n - 1] = last;
+    diag[n - 1] = h[n - 3];
+    rhs[n - 1] =
+        (h[n - 2] * h[n - 2] * d[n - 3] + (2.0 * last + h[n - 2]) * h[n - 3] * d[n - 2]) / last;
+    for i in 1..n {
+        let f = sub[i] / diag[i - 1];
+        diag[i] -= f * sup[i - 1];
+        rhs[i] -= f * rhs[i - 1];
+    }
+    let mut m = vec![0.0; n];
+    m[n - 1] = rhs[n - 1] / diag[n - 1];
+    for i in (0..n - 1).rev() {
+        m[i] = (rhs[i] - sup[i] * m[i + 1]) / diag[i];
+    }
+    m
 }
 
 #[cfg(test)]

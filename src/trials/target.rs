@@ -1,7 +1,7 @@
 //! Measured trials to a fitting target: stance detection, 1 ms resampling, initial states,
 //! ensemble mean and between-trial SD of the paper's 12 measured variables.
 
-use super::filter::{GrfFilter, SpeedFilter};
+use super::filter::{CubicSpline, GrfFilter, SpeedFilter};
 use crate::io::table::{interpolate, Table};
 use serde::Deserialize;
 use stance_model::{AxisKind, Model};
@@ -33,6 +33,48 @@ pub const SAMPLES: usize = 200;
 pub const SAMPLE_DT: f64 = 0.001;
 /// Heel strike: first sample with vertical GRF above this, N.
 pub const HEEL_STRIKE_N: f64 = 10.0;
+
+/// How each trial's heel-strike speeds come from its kinematics: a data set's
+/// `heel_strike_speeds: central` (the default) or `spline`.
+///
+/// `spline` exists because heel strike is where the speeds change fastest: at onset the
+/// knee accelerates at about -17,700 deg/s^2 (Hamner subjects, `analysis/REPORT.md`
+/// section 4), so a central difference over [hs - dt, hs + dt] at the IK's 10 ms step
+/// averages the deceleration of the 10 ms after contact into the landing speed; the
+/// spline's derivative at the exact (1 kHz GRF) heel-strike time does not.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HeelStrikeSpeeds {
+    /// (q(hs + dt) - q(hs - dt)) / 2 dt over the kinematics' own step dt, q linearly
+    /// interpolated; one-sided (hs, hs + dt) when heel strike is the first frame.
+    #[default]
+    Central,
+    /// The derivative at hs of the not-a-knot cubic spline through every kinematics
+    /// sample of the coordinate ([`CubicSpline`]), after `speed_filter_hz` when given.
+    /// Unreliable when hs is at or before the second frame: there the spline's end
+    /// condition, not frames before contact, sets the slope (the import notes say so).
+    Spline,
+}
+
+impl HeelStrikeSpeeds {
+    /// The key's value, as written in data sets and `fit.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            HeelStrikeSpeeds::Central => "central",
+            HeelStrikeSpeeds::Spline => "spline",
+        }
+    }
+
+    /// The rule a data set's value names; `source` names the key for the message.
+    pub fn parse(value: &str, source: &str) -> Result<HeelStrikeSpeeds, String> {
+        match value {
+            "central" => Ok(HeelStrikeSpeeds::Central),
+            "spline" => Ok(HeelStrikeSpeeds::Spline),
+            other => Err(format!(
+                "{source}: '{other}' is not a heel-strike speed rule: give central (central differences over the kinematics' step, the default) or spline (the derivative of a cubic spline through the kinematics at the exact heel-strike time), or leave the key out"
+            )),
+        }
+    }
+}
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -389,8 +431,17 @@ pub fn read_trials_with(
     mapping: &Mapping,
     speed_filter: Option<&SpeedFilter>,
 ) -> crate::Result<Vec<Trial>> {
-    let import = import_text(model, kin, grf, mapping, speed_filter, &Pick::default(), "")
-        .map_err(crate::Error::Input)?;
+    let import = import_text(
+        model,
+        kin,
+        grf,
+        mapping,
+        speed_filter,
+        HeelStrikeSpeeds::Central,
+        &Pick::default(),
+        "",
+    )
+    .map_err(crate::Error::Input)?;
     if import.trials.is_empty() {
         return Err(crate::Error::Input(import.why_none(&grf.file)));
     }
@@ -402,7 +453,8 @@ pub fn read_trials_with(
 /// onset is not in the GRF file, it lasts (or the GRF file holds) less than the 200 ms a
 /// trial takes, or the kinematics do not span heel strike to 200 ms after it. Errors: a
 /// mapped column that is missing, a picked index beyond the stances found; an import with
-/// no trial is not an error here (a data set may pool it with others).
+/// no trial is not an error here (a data set may pool it with others). Heel-strike speeds
+/// by central differences ([`HeelStrikeSpeeds::Central`]).
 pub fn import_trials(
     model: &Model,
     kin: &Table,
@@ -411,7 +463,17 @@ pub fn import_trials(
     speed_filter: Option<&SpeedFilter>,
     pick: &Pick,
 ) -> crate::Result<Import> {
-    import_text(model, kin, grf, mapping, speed_filter, pick, "").map_err(crate::Error::Input)
+    import_text(
+        model,
+        kin,
+        grf,
+        mapping,
+        speed_filter,
+        HeelStrikeSpeeds::Central,
+        pick,
+        "",
+    )
+    .map_err(crate::Error::Input)
 }
 
 /// Why a stance cannot be a trial, if it cannot.
@@ -464,12 +526,14 @@ fn skip_reason(kin: &Table, grf: &Table, s: &Stance) -> Option<String> {
 
 /// `context` prefixes the message of a picked stance that the file does not have (the
 /// data set's item that picked it, "" for none).
+#[allow(clippy::too_many_arguments)]
 fn import_text(
     model: &Model,
     kin: &Table,
     grf: &Table,
     mapping: &Mapping,
     speed_filter: Option<&SpeedFilter>,
+    speeds: HeelStrikeSpeeds,
     pick: &Pick,
     context: &str,
 ) -> Result<Import, String> {
@@ -528,6 +592,14 @@ fn import_text(
         .collect::<Result<_, _>>()?;
     let kin_dt = kin.time()[1] - kin.time()[0];
     let speed_cols = speed_columns(kin, &coords, speed_filter)?;
+    // One spline per coordinate for the whole file pair: every stance evaluates it.
+    let splines = match speeds {
+        HeelStrikeSpeeds::Central => vec![],
+        HeelStrikeSpeeds::Spline => speed_cols
+            .iter()
+            .map(|c| CubicSpline::new(kin.time(), c).map_err(|e| format!("{}: {e}", kin.file)))
+            .collect::<Result<_, _>>()?,
+    };
     let forward = model.coordinate_index("pelvis_ty");
     let mut trials = vec![];
     let mut records = vec![];
@@ -552,6 +624,16 @@ fn import_text(
             continue;
         }
         let t0 = kin.time()[0];
+        if speeds == HeelStrikeSpeeds::Spline && hs <= kin.time()[1] + 1e-9 {
+            notes.push(format!(
+                "{}: stance #{} at {hs:.3} s ('{}'): heel strike is at or before the second frame of {} ({:.3} s), so its spline heel-strike speeds rest on the spline's end condition, not on frames before contact: unreliable (analysis/REPORT.md section 4); leave the stance out with stances: if it matters",
+                grf.file,
+                n + 1,
+                mapping.name,
+                kin.file,
+                kin.time()[1]
+            ));
+        }
         let mut values = vec![vec![f64::NAN; SAMPLES]; MEASURED.len()];
         for (j, &(k, sign)) in grf_cols.iter().enumerate() {
             for (s, v) in values[j].iter_mut().enumerate() {
@@ -560,7 +642,7 @@ fn import_text(
         }
         let mut q0 = vec![0.0; model.nq()];
         let mut u0 = vec![0.0; model.nq()];
-        for (&(i, k, scale), speed_col) in coords.iter().zip(&speed_cols) {
+        for (c, (&(i, k, scale), speed_col)) in coords.iter().zip(&speed_cols).enumerate() {
             let at = |t: f64| scale * kin.interpolate(k, t);
             let speed_at = |t: f64| scale * interpolate(kin.time(), speed_col, t);
             q0[i] = at(hs);
@@ -572,7 +654,10 @@ fn import_text(
             } else {
                 0.0
             };
-            u0[i] = (speed_at(hs + kin_dt) - speed_at(hs - back)) / (kin_dt + back);
+            u0[i] = match splines.get(c) {
+                None => (speed_at(hs + kin_dt) - speed_at(hs - back)) / (kin_dt + back),
+                Some(spline) => scale * spline.derivative(hs),
+            };
             if let Some(j) = MEASURED
                 .iter()
                 .position(|m| *m == model.coordinates[i].name)
@@ -755,6 +840,10 @@ impl Target {
 /// are never filtered. Left out (the default), the speeds are differences of the data as
 /// read, as in the paper.
 ///
+/// `heel_strike_speeds` (optional, `central` or `spline`, see [`HeelStrikeSpeeds`]): how
+/// the heel-strike speeds come from the (filtered) kinematics; `central`, the default,
+/// keeps the results of data sets without the key unchanged.
+///
 /// `grf_filter` (optional, `{order, cutoff_hz}`, see [`GrfFilter`]): the zero-lag
 /// Butterworth low-pass the measured GRF went through; the simulated GRF (all three
 /// components) is filtered alike before the fit's cost and the validation compare it.
@@ -775,6 +864,14 @@ pub struct DatasetFile {
     /// After [`read_dataset_with`], the cutoff used (the override when one was given).
     #[serde(default)]
     pub speed_filter_hz: Option<f64>,
+    /// How the heel-strike speeds are taken (default: central differences); set from
+    /// the file's `heel_strike_speeds` by [`read_dataset_with`].
+    #[serde(skip)]
+    pub heel_strike_speeds: HeelStrikeSpeeds,
+    /// The file's `heel_strike_speeds`, as written (checked by [`read_dataset_with`], so
+    /// that a bad value is refused naming the file and the key).
+    #[serde(default, rename = "heel_strike_speeds")]
+    heel_strike_speeds_key: Option<String>,
     /// The low-pass of the simulated GRF before comparison; None: compared as simulated.
     /// Checked by [`read_dataset_with`].
     #[serde(default)]
@@ -789,8 +886,8 @@ pub struct DatasetFile {
     /// What the import decided, one line each (set by [`read_dataset_with`]): the stance
     /// detection rule (threshold, minimum duration), the tables' header notes, per file pair
     /// its mapping, what it picked and which stances were used, not picked or skipped, and
-    /// why each skipped one was, and the GRF filter when there is one; for a run to print
-    /// and record (`fit.json` `import_notes`).
+    /// why each skipped one was, and the non-default heel-strike speed rule and GRF filter;
+    /// for a run to print and record (`fit.json` `import_notes`).
     #[serde(skip)]
     pub import_notes: Vec<String>,
     /// Every stance found, file pair by file pair, with what became of it (set by
@@ -928,6 +1025,9 @@ fn dataset_text(
     if let Some(f) = &ds.grf_filter {
         f.check(&format!("{file}: grf_filter"), 1.0 / SAMPLE_DT)?;
     }
+    if let Some(v) = &ds.heel_strike_speeds_key {
+        ds.heel_strike_speeds = HeelStrikeSpeeds::parse(v, &format!("{file}: heel_strike_speeds"))?;
+    }
     ds.locked = resolve_locks(model, &ds.lock, &file)?;
     // One spelling for every record of the run (fit.json, run.json, reports): model order,
     // each name once, so that reordering the file's list changes nothing downstream.
@@ -946,8 +1046,17 @@ fn dataset_text(
     let mut own: BTreeMap<String, Mapping> = BTreeMap::new();
     let mut trials = vec![];
     let mut notes = vec![detection_rule()];
-    // Only a filter that is there gets a note, so that the notes (and fit.json) of data sets
-    // without the key stay as they were.
+    // Only settings that differ from the defaults get a note, so that the notes (and
+    // fit.json) of data sets without the keys stay as they were.
+    if ds.heel_strike_speeds == HeelStrikeSpeeds::Spline {
+        notes.push(format!(
+            "heel-strike speeds: spline: the derivative at the exact heel-strike time of a not-a-knot cubic spline through every kinematics sample ({}), for every coordinate, in place of central differences over the kinematics' step, which average the fast deceleration after contact into the landing speed (analysis/REPORT.md section 4); unreliable for a heel strike at or before the second kinematics frame (noted per stance)",
+            match ds.speed_filter_hz {
+                Some(hz) => format!("after the {hz} Hz speed filter"),
+                None => "as read".into(),
+            }
+        ));
+    }
     if let Some(f) = &ds.grf_filter {
         notes.push(format!(
             "GRF filter: the simulated ground reaction force (x, y, z) goes through a {} at its {:.0} ms samples before it is compared with the data (fit cost, validation), as the measured force did; zero force before heel strike, odd reflection after the last sample",
@@ -979,6 +1088,7 @@ fn dataset_text(
             &grf,
             m,
             filter.as_ref(),
+            ds.heel_strike_speeds,
             &pick,
             &format!("{item}: "),
         )?;
