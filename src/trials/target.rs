@@ -1059,7 +1059,7 @@ fn dataset_text(
     }
     if let Some(f) = &ds.grf_filter {
         notes.push(format!(
-            "GRF filter: the simulated ground reaction force (x, y, z) goes through a {} at its {:.0} ms samples before it is compared with the data (fit cost, validation), as the measured force did; zero force before heel strike, odd reflection after the last sample",
+            "GRF filter: the simulated ground reaction force (x, y, z) goes through a {} (at its {:.0} ms samples) before it is compared with the data (fit cost, validation), as the measured force did; zero force before heel strike, odd reflection after the last sample",
             f.text(),
             SAMPLE_DT * 1e3
         ));
