@@ -84,7 +84,8 @@ pub fn scaled_model_text(model: &Path, subject: &Subject<'_>) -> crate::Result<S
             )
         }
     };
-    stance_model::scale::strengthen(&mut scaled, &m.source, strength).map_err(crate::Error::Model)?;
+    stance_model::scale::strengthen(&mut scaled, &m.source, strength)
+        .map_err(crate::Error::Model)?;
     let yaml = serde_yaml::to_string(&scaled)
         .map_err(|e| crate::Error::Config(format!("cannot write the scaled model: {e}")))?;
     let header = format!(

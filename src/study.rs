@@ -81,9 +81,8 @@ pub fn read_study(path: &Path) -> crate::Result<StudyFile> {
     let dir = path.parent().unwrap_or(Path::new("."));
     s.model = dir.join(&s.model);
     s.strength_table = s.strength_table.map(|t| dir.join(t));
-    let bad = |item: String, why: &str| {
-        crate::Error::Input(format!("{}: {item}: {why}", path.display()))
-    };
+    let bad =
+        |item: String, why: &str| crate::Error::Input(format!("{}: {item}: {why}", path.display()));
     if s.subjects.is_empty() {
         return Err(bad("subjects".into(), "the study lists no subject"));
     }
@@ -96,16 +95,25 @@ pub fn read_study(path: &Path) -> crate::Result<StudyFile> {
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
         {
-            return Err(bad(item, "a name is a folder name: letters, digits, '-' and '_'"));
+            return Err(bad(
+                item,
+                "a name is a folder name: letters, digits, '-' and '_'",
+            ));
         }
         if names.contains(&sub.name.as_str()) {
-            return Err(bad(item, "two subjects have this name; each needs its own folder"));
+            return Err(bad(
+                item,
+                "two subjects have this name; each needs its own folder",
+            ));
         }
         names.push(&sub.name);
         sub.dataset = dir.join(&sub.dataset);
     }
     if s.fit.max_evaluations == 0 {
-        return Err(bad("fit.max_evaluations".into(), "a fit needs at least one simulation"));
+        return Err(bad(
+            "fit.max_evaluations".into(),
+            "a fit needs at least one simulation",
+        ));
     }
     Ok(s)
 }
@@ -243,7 +251,8 @@ fn table_md(study: &StudyFile, rows: &[StudyRow]) -> String {
     s.push_str("| subject | trials | J | limit | valid | within 2 SD | anterior drawer (N, ms) | valgus (N m, ms) | internal rotation (N m, ms) |\n|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let v = &r.validation;
-        let cell = |k| peak(r, k).map_or("-".into(), |(p, t): (f64, f64)| format!("{p:.1} at {t:.0}"));
+        let cell =
+            |k| peak(r, k).map_or("-".into(), |(p, t): (f64, f64)| format!("{p:.1} at {t:.0}"));
         let _ = writeln!(
             s,
             "| {} | {} | {:.0} | {:.0} | {} | {} of {} | {} | {} | {} |",
@@ -251,7 +260,11 @@ fn table_md(study: &StudyFile, rows: &[StudyRow]) -> String {
             v["trials"],
             number(r, "cost_J"),
             number(r, "validity_limit"),
-            if v["valid"].as_bool() == Some(true) { "yes" } else { "NO" },
+            if v["valid"].as_bool() == Some(true) {
+                "yes"
+            } else {
+                "NO"
+            },
             v["variables_within_2sd"],
             v["variables"],
             cell(0),
@@ -263,9 +276,18 @@ fn table_md(study: &StudyFile, rows: &[StudyRow]) -> String {
     if let Some(first) = rows.first() {
         let vars: Vec<String> = first.validation["table3"]
             .as_array()
-            .map(|a| a.iter().filter_map(|x| x["variable"].as_str().map(String::from)).collect())
+            .map(|a| {
+                a.iter()
+                    .filter_map(|x| x["variable"].as_str().map(String::from))
+                    .collect()
+            })
             .unwrap_or_default();
-        let _ = writeln!(s, "| subject | {} |\n|---|{}", vars.join(" | "), "---|".repeat(vars.len()));
+        let _ = writeln!(
+            s,
+            "| subject | {} |\n|---|{}",
+            vars.join(" | "),
+            "---|".repeat(vars.len())
+        );
         for r in rows {
             let cells: Vec<String> = vars
                 .iter()

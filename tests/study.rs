@@ -43,7 +43,10 @@ fn a_study_fits_each_subject_and_tabulates_them() {
     let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 3, "{csv}");
-    assert!(lines[1].starts_with("small,") && lines[2].starts_with("large,"), "{csv}");
+    assert!(
+        lines[1].starts_with("small,") && lines[2].starts_with("large,"),
+        "{csv}"
+    );
     // Each row is its subject's own fit: J in the table equals the validation's J, and the
     // scaled models differ (the law gives the larger subject stronger muscles).
     for name in ["small", "large"] {
@@ -66,7 +69,10 @@ fn a_study_fits_each_subject_and_tabulates_them() {
     };
     assert!(fmax("large") > 1.2 * fmax("small"));
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
-    assert!(md.contains("| small |") && md.contains("Table 3 per subject"), "{md}");
+    assert!(
+        md.contains("| small |") && md.contains("Table 3 per subject"),
+        "{md}"
+    );
     // Resumed, every fit continues from its finished checkpoint: the same table.
     let o = study(&file, &out, true);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -79,16 +85,24 @@ fn a_study_fits_each_subject_and_tabulates_them() {
 fn a_study_refuses_duplicate_subject_names_and_unknown_keys() {
     let dir = scratch("bad");
     let file = study_file(&dir, "");
-    let text = std::fs::read_to_string(&file).unwrap().replace("name: large", "name: small");
+    let text = std::fs::read_to_string(&file)
+        .unwrap()
+        .replace("name: large", "name: small");
     std::fs::write(&file, text).unwrap();
     let o = study(&file, &dir.join("out"), false);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("subjects[2] 'small'") && err.contains("own folder"), "{err}");
+    assert!(
+        err.contains("subjects[2] 'small'") && err.contains("own folder"),
+        "{err}"
+    );
     let file = study_file(&dir, "budget: 3\n");
     let o = study(&file, &dir.join("out"), false);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("study.yaml") && err.contains("budget"), "{err}");
+    assert!(
+        err.contains("study.yaml") && err.contains("budget"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -13,7 +13,8 @@ use crate::monitor::Monitor;
 use crate::simulation::scenario::Free;
 use crate::simulation::Engine;
 use crate::trials::{
-    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, Target, MEASURED, SAMPLES,
+    read_dataset_with, speed_filter_flag, speed_filter_text, DatasetFile, HeelStrikeSpeeds, Target,
+    MEASURED, SAMPLES,
 };
 use rayon::prelude::*;
 use serde_json::json;
@@ -102,14 +103,23 @@ fn problem_description(opts: &FitOptions, dataset: &DatasetFile) -> String {
         .iter()
         .map(|f| format!("{}: {}", f.display(), content_hash(f)))
         .collect();
-    let v = json!({
+    let mut v = json!({
         "model": opts.model.display().to_string(),
         "dataset": opts.dataset.display().to_string(),
         "speed_filter_hz": dataset.speed_filter_hz,
         "locked_coordinates": dataset.locked,
-        "free": opts.free,
         "file_contents_fnv1a64": contents,
     });
+    // Only when not the defaults, so that fits begun before these keys existed resume.
+    if dataset.heel_strike_speeds != HeelStrikeSpeeds::Central {
+        v["heel_strike_speeds"] = json!(dataset.heel_strike_speeds.as_str());
+    }
+    if let Some(f) = dataset.grf_filter {
+        v["grf_filter"] = json!(f);
+    }
+    if !opts.free.is_empty() {
+        v["free"] = json!(opts.free);
+    }
     serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
 }
 
@@ -237,6 +247,7 @@ fn fit_with<D: Dynamics>(
     let (dataset, _, trials) = read_dataset_with(model, &opts.dataset, filter)?;
     let mut target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     target.leave_out_locked(model, &dataset.locked);
+    target.grf_filter = dataset.grf_filter;
     let problem =
         Problem::new(model, dynamics, &target, dataset.run_config(model)).free(&opts.free);
     let layout = problem.scenario.layout.clone();
@@ -301,7 +312,11 @@ fn fit_with<D: Dynamics>(
         monitor.note(&format!("  left out: {}: {why}", MEASURED[*j]));
     }
     monitor.note(&format!(
-        "  initial speeds: central differences; low-pass filter: {}; locked coordinates: {}",
+        "  initial speeds: {}; low-pass filter: {}; locked coordinates: {}",
+        match dataset.heel_strike_speeds {
+            HeelStrikeSpeeds::Central => "central differences",
+            HeelStrikeSpeeds::Spline => "cubic-spline derivative at heel strike",
+        },
         speed_filter_text(dataset.speed_filter_hz),
         dataset.locked_text()
     ));
@@ -363,6 +378,8 @@ fn write_results<D: Dynamics>(
         "dataset": opts.dataset.display().to_string(),
         "dataset_description": description,
         "speed_filter_hz": dataset.speed_filter_hz,
+        "heel_strike_speeds": dataset.heel_strike_speeds.as_str(),
+        "grf_filter": dataset.grf_filter,
         "locked_coordinates": dataset.lock,
         "import_notes": dataset.import_notes,
         "model": opts.model.display().to_string(),
