@@ -98,9 +98,18 @@ enum Command {
         dataset: Option<PathBuf>,
         #[arg(long)]
         model: Option<PathBuf>,
-        /// anneal (Goffe et al. 1994) or cmaes.
+        /// anneal (Goffe et al. 1994), cmaes, or lm (Levenberg-Marquardt alone from the
+        /// generic start).
         #[arg(long, default_value = "anneal")]
         method: String,
+        /// lm: refine the method's best point by Levenberg-Marquardt on J's residuals,
+        /// within --max-evaluations (the total of both).
+        #[arg(long, value_name = "lm")]
+        refine: Option<String>,
+        /// The refinement's own share of --max-evaluations [default: 3000]; the method gets
+        /// the rest, and the refinement also what the method leaves unused.
+        #[arg(long, value_name = "N")]
+        refine_evaluations: Option<u64>,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Simulation budget (CMA-ES seeds 1-3 on the bundled data agree within 5 % by
@@ -276,6 +285,8 @@ fn main() -> ExitCode {
             dataset,
             model,
             method,
+            refine,
+            refine_evaluations,
             seed,
             max_evaluations,
             stall,
@@ -289,6 +300,8 @@ fn main() -> ExitCode {
         } => {
             let opts = fit::FitOptions {
                 method,
+                refine,
+                refine_evaluations,
                 seed,
                 max_evaluations,
                 stall_evaluations: stall,

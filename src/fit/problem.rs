@@ -40,6 +40,29 @@ pub fn cost(target: &Target, simulated: &[Vec<f64>]) -> f64 {
         .sum()
 }
 
+/// The residuals (V_ij - Vhat_ij) / SD_j of [`cost`], variable-major ([`SAMPLES`] per variable
+/// of `target.variables`), so that [`sum_of_squares`] of them is [`cost`] bit for bit.
+pub fn residuals(target: &Target, simulated: &[Vec<f64>]) -> Vec<f64> {
+    target
+        .variables
+        .iter()
+        .flat_map(|&j| {
+            simulated[j]
+                .iter()
+                .zip(&target.mean[j])
+                .map(move |(s, m)| (s - m) / target.sd[j])
+        })
+        .collect()
+}
+
+/// J from [`residuals`]: summed per variable, then over the variables, in [`cost`]'s order
+/// (and so with its rounding; (s - m) is -(m - s) exactly).
+pub fn sum_of_squares(r: &[f64]) -> f64 {
+    r.chunks(SAMPLES)
+        .map(|c| c.iter().map(|v| v.powi(2)).sum::<f64>())
+        .sum()
+}
+
 /// RMS (fit or prediction error) / SD per variable: sqrt(mean_i ((V_ij - Vhat_ij)/SD_j)^2).
 pub fn rms_over_sd(target: &Target, simulated: &[Vec<f64>], j: usize, samples: usize) -> f64 {
     let s: f64 = (0..samples)
@@ -90,6 +113,24 @@ impl<'a, D: Dynamics> Problem<'a, D> {
                 }
             }
             Err(_) => FAILED_COST,
+        }
+    }
+
+    /// The [`residuals`] of `x` (J = [`sum_of_squares`] of them, as [`Problem::cost`]), or
+    /// why there are none: the simulation failed or gave values that are not finite.
+    pub fn residuals(
+        &self,
+        sim: &mut Simulator<'_, D>,
+        x: &[f64],
+        out: &mut Trajectory,
+    ) -> Result<Vec<f64>, String> {
+        let s = &self.scenario;
+        s.simulate(sim, x, &self.q0, &self.u0, out)
+            .map_err(|e| e.to_string())?;
+        let r = residuals(self.target, &simulated_variables(s.model, out));
+        match r.iter().all(|v| v.is_finite()) {
+            true => Ok(r),
+            false => Err("the simulation gave values that are not finite".into()),
         }
     }
 }

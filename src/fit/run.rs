@@ -8,6 +8,7 @@ use crate::fit::optimize::{
     Outcome, Progress, Settings,
 };
 use crate::fit::problem::{generic_start, Problem, FAILED_COST};
+use crate::fit::refine::{self, Plan, Refinement};
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
 use crate::simulation::Engine;
@@ -44,6 +45,11 @@ pub struct FitOptions {
     pub population: Option<usize>,
     /// `--restarts`: CMA-ES restarts (see [`CmaesConfig::restarts`]; None: the default).
     pub restarts: Option<u32>,
+    /// `--refine lm`: Levenberg-Marquardt after the method ([`refine`]).
+    pub refine: Option<String>,
+    /// `--refine-evaluations`: the refinement's own share of `max_evaluations` (None:
+    /// [`refine::DEFAULT_REFINE_EVALUATIONS`]).
+    pub refine_evaluations: Option<u64>,
 }
 
 impl FitOptions {
@@ -63,6 +69,8 @@ impl FitOptions {
             speed_filter_hz: None,
             population: None,
             restarts: None,
+            refine: None,
+            refine_evaluations: None,
         }
     }
 }
@@ -192,7 +200,7 @@ fn method(
             restarts: restarts.unwrap_or(DEFAULT_RESTARTS),
             ..CmaesConfig::default()
         })),
-        (other, _, _) => Err(format!("unknown method '{other}': use anneal or cmaes")),
+        (other, _, _) => Err(format!("unknown method '{other}': use anneal, cmaes or lm")),
     }
 }
 
@@ -246,16 +254,33 @@ fn fit_with<D: Dynamics>(
         path: opts.out.join("checkpoint.json"),
         every: opts.checkpoint_every,
     };
-    let mut settings = Settings::new(lower, upper, generic_start(&layout), opts.seed);
-    settings.stop.max_evaluations = opts.max_evaluations;
-    settings.stop.stall_evaluations = opts.stall_evaluations;
-    let fresh = Optimizer::new(
-        settings,
-        method(&opts.method, opts.population, opts.restarts)?,
+    let plan = Plan::new(
+        &opts.method,
+        opts.refine.as_deref(),
+        opts.refine_evaluations,
+        opts.max_evaluations,
     )?;
+    let mut settings = Settings::new(lower, upper, generic_start(&layout), opts.seed);
+    settings.stop.max_evaluations = plan.optimizer_evaluations;
+    settings.stop.stall_evaluations = opts.stall_evaluations;
+    // `--method lm` runs no optimizer: the refinement alone, from the generic start.
+    let fresh = match plan.alone {
+        true if opts.population.is_some() || opts.restarts.is_some() => {
+            return Err("--population and --restarts are for --method cmaes, not lm".into())
+        }
+        true => None,
+        false => Some(Optimizer::new(
+            settings,
+            method(&opts.method, opts.population, opts.restarts)?,
+        )?),
+    };
+    let refine_checkpoint = opts.out.join(refine::CHECKPOINT);
     let problem_file = opts.out.join("fit_problem.json");
     let problem_text = problem_description(opts, &dataset);
-    let resuming = opts.resume && checkpoint.path.exists();
+    let resuming = opts.resume && (checkpoint.path.exists() || refine_checkpoint.exists());
+    if resuming && !plan.refine && refine_checkpoint.exists() {
+        return Err(format!("{}: the interrupted fit was refined: give --refine lm (or --method lm) again, or leave out --resume", refine_checkpoint.display()));
+    }
     if opts.resume && !resuming {
         // As montecarlo does: an interrupted fit with no checkpoint yet starts afresh.
         monitor.note(&format!(
@@ -264,16 +289,21 @@ fn fit_with<D: Dynamics>(
         ));
     }
     let mut optimizer = if resuming {
-        let mut o = optimize::resume(&checkpoint.path)?;
-        o.set_max_evaluations(opts.max_evaluations);
-        same_run(&checkpoint.path, &o, &fresh)?;
         same_problem(&problem_file, &problem_text)?;
-        monitor.note(&format!(
-            "resuming from {} ({} simulations done)",
-            checkpoint.path.display(),
-            o.evaluations()
-        ));
-        o
+        match fresh {
+            None => None,
+            Some(fresh) => {
+                let mut o = optimize::resume(&checkpoint.path)?;
+                o.set_max_evaluations(plan.optimizer_evaluations);
+                same_run(&checkpoint.path, &o, &fresh)?;
+                monitor.note(&format!(
+                    "resuming from {} ({} simulations done)",
+                    checkpoint.path.display(),
+                    o.evaluations()
+                ));
+                Some(o)
+            }
+        }
     } else {
         // A fresh fit must not leave an older fit's checkpoint for a later --resume.
         match std::fs::remove_file(&checkpoint.path) {
@@ -303,36 +333,66 @@ fn fit_with<D: Dynamics>(
         monitor.note(&format!("  import: {n}"));
     }
     let start = Instant::now();
-    let done_before = optimizer.evaluations();
-    monitor.start(opts.max_evaluations, 0, "sims");
-    let objective = SimObjective { problem: &problem };
-    let outcome = optimizer.run(&objective, Some(&checkpoint), |p| {
-        let rate = (p.evaluations - done_before) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-        monitor.progress(p.evaluations, &message(p, rate));
-    })?;
-    monitor.finish();
+    let mut new_evaluations = 0;
+    let outcome = match optimizer.as_mut() {
+        None => None,
+        Some(optimizer) => {
+            let done_before = optimizer.evaluations();
+            monitor.start(opts.max_evaluations, 0, "sims");
+            let objective = SimObjective { problem: &problem };
+            let outcome = optimizer.run(&objective, Some(&checkpoint), |p| {
+                let rate =
+                    (p.evaluations - done_before) as f64 / start.elapsed().as_secs_f64().max(1e-9);
+                monitor.progress(p.evaluations, &message(p, rate));
+            })?;
+            monitor.finish();
+            if outcome.evaluations == 0 {
+                return Err(format!(
+                    "--max-evaluations {} is smaller than one batch of {} (its first generation or move): give a larger budget",
+                    plan.optimizer_evaluations, opts.method
+                ));
+            }
+            if outcome.best_f >= FAILED_COST {
+                return Err(every_simulation_failed(
+                    &problem,
+                    &outcome.best_x,
+                    outcome.evaluations,
+                ));
+            }
+            new_evaluations += outcome.evaluations - done_before;
+            Some(outcome)
+        }
+    };
+    let refinement = match plan.refine {
+        false => None,
+        true => {
+            let (x0, used) = outcome.as_ref().map_or_else(
+                || (generic_start(&layout), 0),
+                |o| (o.best_x.clone(), o.evaluations),
+            );
+            let r = refine::refine_fit(
+                &problem,
+                &x0,
+                opts.max_evaluations.saturating_sub(used),
+                &opts.out,
+                resuming,
+                used,
+                opts.max_evaluations,
+                monitor,
+            )?;
+            new_evaluations += r.simulations_this_run;
+            Some(r)
+        }
+    };
     let seconds = start.elapsed().as_secs_f64();
-    if outcome.evaluations == 0 {
-        return Err(format!(
-            "--max-evaluations {} is smaller than one batch of {} (its first generation or move): give a larger budget",
-            opts.max_evaluations, opts.method
-        ));
-    }
-    if outcome.best_f >= FAILED_COST {
-        return Err(every_simulation_failed(
-            &problem,
-            &outcome.best_x,
-            outcome.evaluations,
-        ));
-    }
     write_results(
         opts,
         model,
         &problem,
-        &outcome,
+        (outcome.as_ref(), refinement.as_ref()),
         &dataset,
         seconds,
-        outcome.evaluations - done_before,
+        new_evaluations,
         monitor,
     )
 }
@@ -342,7 +402,7 @@ fn write_results<D: Dynamics>(
     opts: &FitOptions,
     model: &Model,
     problem: &Problem<'_, D>,
-    outcome: &Outcome,
+    (outcome, refinement): (Option<&Outcome>, Option<&Refinement>),
     dataset: &DatasetFile,
     seconds: f64,
     new_evaluations: u64,
@@ -350,7 +410,25 @@ fn write_results<D: Dynamics>(
 ) -> Result<PathBuf, String> {
     let (description, synthetic) = (&dataset.description, dataset.synthetic);
     let layout = &problem.scenario.layout;
-    let cfg = problem.scenario.config(&outcome.best_x);
+    // The refined point when there is a refinement, else the optimizer's best.
+    let (best_x, best_f, evaluations, stop, seed) = match (refinement, outcome) {
+        (Some(r), o) => (
+            &r.x,
+            r.cost_after,
+            o.map_or(0, |o| o.evaluations) + r.simulations,
+            json!(r.stop),
+            o.map(|o| o.settings.seed),
+        ),
+        (None, Some(o)) => (
+            &o.best_x,
+            o.best_f,
+            o.evaluations,
+            json!(o.stop),
+            Some(o.settings.seed),
+        ),
+        (None, None) => return Err("a fit ran neither an optimizer nor a refinement".into()),
+    };
+    let cfg = problem.scenario.config(best_x);
     let limit = problem.target.validity_limit();
     let result = json!({
         "data": if synthetic { "SYNTHETIC" } else { "measured" },
@@ -360,18 +438,19 @@ fn write_results<D: Dynamics>(
         "locked_coordinates": dataset.lock,
         "import_notes": dataset.import_notes,
         "model": opts.model.display().to_string(),
-        "cost_J": outcome.best_f,
+        "cost_J": best_f,
         "validity_limit": limit,
-        "valid": outcome.best_f < limit,
+        "valid": best_f < limit,
         "variables": problem.target.variables.iter().map(|&j| MEASURED[j]).collect::<Vec<_>>(),
-        "evaluations": outcome.evaluations,
+        "evaluations": evaluations,
         "seconds_this_run": seconds,
         "simulations_per_second": new_evaluations as f64 / seconds.max(1e-9),
-        "stop": outcome.stop,
-        "seed": outcome.settings.seed,
+        "stop": stop,
+        "seed": seed,
         "optimizer": outcome,
+        "refinement": refinement,
         "parameter_names": layout.names(model),
-        "parameters": outcome.best_x,
+        "parameters": best_x,
     });
     let fit_path = opts.out.join("fit.json");
     write_atomic(
@@ -380,13 +459,13 @@ fn write_results<D: Dynamics>(
     )?;
     write_atomic(
         &opts.out.join("controls.yaml"),
-        controls_yaml(model, &cfg, outcome.best_f, synthetic),
+        controls_yaml(model, &cfg, best_f, synthetic),
     )?;
     monitor.note(&format!(
         "J = {:.1} ({} the validity limit {limit:.0}) after {} simulations; {:.0} simulations/s; results in {}",
-        outcome.best_f,
-        if outcome.best_f < limit { "below" } else { "NOT below" },
-        outcome.evaluations,
+        best_f,
+        if best_f < limit { "below" } else { "NOT below" },
+        evaluations,
         new_evaluations as f64 / seconds.max(1e-9),
         opts.out.display()
     ));

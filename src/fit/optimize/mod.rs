@@ -27,7 +27,7 @@ pub use crate::rng::Stream;
 
 mod anneal;
 mod cmaes;
-mod exact;
+pub(crate) mod exact;
 
 pub use anneal::{Anneal, AnnealConfig, Temperature};
 pub use cmaes::{Cmaes, CmaesConfig};
