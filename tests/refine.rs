@@ -308,6 +308,13 @@ fn fit_refines_records_it_and_resumes_it() {
     );
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && e.contains("--refine lm"), "{e}");
+    // Nor is a refinement alone on an interrupted CMA-ES fit.
+    let o = stance(
+        &["--method", "lm", "--max-evaluations", "300", "--resume"],
+        &out,
+    );
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("ran an optimizer"), "{e}");
     for d in [out, whole, parts] {
         let _ = std::fs::remove_dir_all(d);
     }

@@ -1,4 +1,4 @@
-//! Least-squares refinement of a fit: bounded Levenberg-Marquardt on the residual vector whose sum of squares is J.
+//! Least-squares refinement of a fit: bounded Levenberg-Marquardt on J's residual vector.
 //!
 //! J is a sum of squares (variables x 200 samples of (simulated - mean) / SD), so a
 //! Gauss-Newton model of it from one Jacobian predicts far better than a sampling search's
@@ -11,8 +11,9 @@
 //!   parallel; backwards from an upper bound), of step [`LmConfig::fd_step`] of each range.
 //! - A parameter at a bound whose gradient points out of the box is held for the iteration;
 //!   the others take the damped Gauss-Newton step, projected onto the box. Why projection,
-//!   not a reflective trust region: most of the fit's stimulations end at 0 (muscles off),
-//!   where the reflective method's scaling shrinks the step of every parameter near a bound;
+//!   not a reflective trust region: a fifth to two fifths of the fit's parameters sit at a
+//!   bound (11 to 26 of 61 held in the bundled fits, mostly stimulations at 0), and the
+//!   reflective method's scaling shrinks the step of every parameter near a bound;
 //!   holding the outward-pushed ones and projecting the rest keeps every simulated point
 //!   inside the bounds with one linear solve per trial.
 //! - A trial step is accepted when it lowers J; otherwise lambda rises and the same
@@ -109,10 +110,15 @@ pub struct LmConfig {
     pub max_evaluations: u64,
 }
 
-/// Forward-difference step of `stance fit`'s refinement, in units of each range. Measured on
-/// the bundled data (tests/refine.rs, `fd_noise`): along a stimulation, J changes smoothly at
-/// steps of 1e-3 and more, but below about 1e-4 of the range the integrator's adaptive steps
-/// make J jump by about 1e-5 relative, which spoils differences there.
+/// Finite-difference step of `stance fit`'s refinement, in units of each range. Measured on
+/// the bundled data (tests/refine.rs, `fd_noise`, eight parameters): J's noise along a line is
+/// 0.007-0.03 (1e-6 of J) at the generic start and up to 0.015 (7e-5 of J = 218) at a fitted
+/// point, where some parameters are smooth to 1e-13. Difference quotients are noise at steps
+/// of 1e-6 and 1e-5 of the range, still off by up to 80 % at 1e-4, and at 1e-3 forward and
+/// central agree within about 1-3 % (one damping 7 %); at 1e-2 forward ones are off by the
+/// curvature (up to 2x, one with the wrong sign) while central ones hold. So forward at 1e-3:
+/// central would halve the truncation error that does not matter at this step, at twice the
+/// simulations.
 pub const DEFAULT_FD_STEP: f64 = 1e-3;
 
 impl Default for LmConfig {

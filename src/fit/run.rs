@@ -278,6 +278,9 @@ fn fit_with<D: Dynamics>(
     let problem_file = opts.out.join("fit_problem.json");
     let problem_text = problem_description(opts, &dataset);
     let resuming = opts.resume && (checkpoint.path.exists() || refine_checkpoint.exists());
+    if resuming && plan.alone && checkpoint.path.exists() {
+        return Err(format!("{}: the interrupted fit ran an optimizer: give its --method (and --refine lm) again, or leave out --resume", checkpoint.path.display()));
+    }
     if resuming && !plan.refine && refine_checkpoint.exists() {
         return Err(format!("{}: the interrupted fit was refined: give --refine lm (or --method lm) again, or leave out --resume", refine_checkpoint.display()));
     }
