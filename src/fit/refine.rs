@@ -101,9 +101,14 @@ pub struct LmConfig {
     /// Initial damping, relative to the diagonal of J^T J (Marquardt's scaling).
     #[serde(with = "exact")]
     pub lambda0: f64,
-    /// Stop when an accepted step lowers J by less than this fraction of J.
+    /// Stop when accepted steps lower J by less than this fraction of J in `small_falls`
+    /// iterations in a row.
     #[serde(with = "exact")]
     pub rel_tol: f64,
+    /// One small fall is not enough on the fit: after rejected trials lambda is large and the
+    /// step small because the model is poor, and a new Jacobian often goes on (measured on
+    /// the Hamner data: see [`DEFAULT_SMALL_FALLS`]).
+    pub small_falls: u32,
     /// Rejected trials in one iteration (lambda raised each time) before stopping.
     pub max_trials: u32,
     /// Simulations of the refinement, its start included.
@@ -121,6 +126,12 @@ pub struct LmConfig {
 /// simulations.
 pub const DEFAULT_FD_STEP: f64 = 1e-3;
 
+/// Small falls in a row that end the refinement (see [`LmConfig::small_falls`]). On Hamner
+/// subject01 (both feet, after 3,985 CMA-ES simulations at J 7,448.9) one small fall, after
+/// four rejected trials, stopped LM at J 5,657.1 after 570 simulations; with two it went on to
+/// 5,497.2 after 1,696. On the bundled data LM alone: 218.1 after 1,382, and 214.9 after 2,500.
+pub const DEFAULT_SMALL_FALLS: u32 = 2;
+
 impl Default for LmConfig {
     fn default() -> Self {
         LmConfig {
@@ -128,6 +139,7 @@ impl Default for LmConfig {
             central: false,
             lambda0: 1e-2,
             rel_tol: 1e-4,
+            small_falls: DEFAULT_SMALL_FALLS,
             max_trials: 12,
             max_evaluations: 3_000,
         }
@@ -140,7 +152,7 @@ impl Default for LmConfig {
 pub enum LmStop {
     /// The next batch would exceed the budget.
     MaxEvaluations,
-    /// An accepted step lowered J by less than `rel_tol` of it.
+    /// Accepted steps lowered J by less than `rel_tol` of it, `small_falls` times in a row.
     Converged,
     /// No trial of an iteration lowered J (lambda raised `max_trials` times).
     NoProgress,
@@ -193,6 +205,8 @@ pub struct Lm {
     pub iterations: u64,
     /// Finite-difference points whose simulation failed (their column counted as zero).
     pub failed_differences: u64,
+    /// Iterations in a row whose fall was below `rel_tol`.
+    pub small_falls: u32,
     pub stop: Option<LmStop>,
     pub history: Vec<Iteration>,
     /// The Gauss-Newton model of an iteration that a budget interrupted between trials.
@@ -270,6 +284,7 @@ impl Lm {
             evaluations: 0,
             iterations: 0,
             failed_differences: 0,
+            small_falls: 0,
             stop: None,
             history: vec![],
             pending: None,
@@ -522,7 +537,11 @@ impl Lm {
                     rejected,
                     held: n - nf,
                 });
-                if fall < self.config.rel_tol {
+                self.small_falls = match fall < self.config.rel_tol {
+                    true => self.small_falls + 1,
+                    false => 0,
+                };
+                if self.small_falls >= self.config.small_falls.max(1) {
                     self.stop = Some(LmStop::Converged);
                     return false;
                 }
