@@ -121,9 +121,12 @@ pub struct LmConfig {
 /// point, where some parameters are smooth to 1e-13. Difference quotients are noise at steps
 /// of 1e-6 and 1e-5 of the range, still off by up to 80 % at 1e-4, and at 1e-3 forward and
 /// central agree within about 1-3 % (one damping 7 %); at 1e-2 forward ones are off by the
-/// curvature (up to 2x, one with the wrong sign) while central ones hold. So forward at 1e-3:
-/// central would halve the truncation error that does not matter at this step, at twice the
-/// simulations.
+/// curvature (up to 2x, one with the wrong sign) while central ones hold. So forward at 1e-3.
+/// Central differences at 1e-3 (`central`), measured as whole refinements: from the generic
+/// start they fell into a better basin (J 151.6 after 2,685 simulations, forward 214.9 after
+/// 2,500), but after CMA-ES they were slower per simulation (bundled, from J 355.4: J 180
+/// after 745 simulations, forward 504; Hamner subject01, from 7,448.9: 5,596.6 after 1,976,
+/// forward 5,497.2 after 1,696), so forward stays the default.
 pub const DEFAULT_FD_STEP: f64 = 1e-3;
 
 /// Small falls in a row that end the refinement (see [`LmConfig::small_falls`]). On Hamner
