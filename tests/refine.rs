@@ -336,6 +336,17 @@ fn bad_refinement_flags_are_named() {
         ),
         (vec!["--method", "lm", "--population", "8"], "--population"),
         (
+            vec![
+                "--method",
+                "cmaes",
+                "--refine",
+                "lm",
+                "--max-evaluations",
+                "3010",
+            ],
+            "cmaes's share of --max-evaluations",
+        ),
+        (
             vec!["--method", "lm", "--max-evaluations", "20"],
             "smaller than one Jacobian",
         ),

@@ -350,9 +350,19 @@ fn fit_with<D: Dynamics>(
             })?;
             monitor.finish();
             if outcome.evaluations == 0 {
+                let budget = match plan.refine {
+                    true => format!(
+                        "{}'s share of --max-evaluations, {} ({} less the refinement's {}),",
+                        opts.method,
+                        plan.optimizer_evaluations,
+                        opts.max_evaluations,
+                        opts.max_evaluations - plan.optimizer_evaluations
+                    ),
+                    false => format!("--max-evaluations {}", opts.max_evaluations),
+                };
                 return Err(format!(
-                    "--max-evaluations {} is smaller than one batch of {} (its first generation or move): give a larger budget",
-                    plan.optimizer_evaluations, opts.method
+                    "{budget} is smaller than one batch of {} (its first generation or move): give a larger budget",
+                    opts.method
                 ));
             }
             if outcome.best_f >= FAILED_COST {
