@@ -47,6 +47,12 @@ pub struct StudyFit {
     pub stall: Option<u64>,
     #[serde(default)]
     pub population: Option<usize>,
+    /// `lm`: Levenberg-Marquardt after the method (as `stance fit --refine lm`); the
+    /// refinement's share of `max_evaluations` is `refine_evaluations`.
+    #[serde(default)]
+    pub refine: Option<String>,
+    #[serde(default)]
+    pub refine_evaluations: Option<u64>,
 }
 
 fn cmaes() -> String {
@@ -196,6 +202,8 @@ fn subject(
     fit_opts.free = f.free.clone();
     fit_opts.population = f.population;
     fit_opts.resume = opts.resume;
+    fit_opts.refine = f.refine.clone();
+    fit_opts.refine_evaluations = f.refine_evaluations;
     if let Some(stall) = f.stall {
         fit_opts.stall_evaluations = stall;
     }
@@ -231,7 +239,7 @@ fn number(row: &StudyRow, key: &str) -> f64 {
 
 fn table_md(study: &StudyFile, rows: &[StudyRow]) -> String {
     let mut s = format!(
-        "# Study: {}\n\nOne setting for every subject: model {} scaled to each subject, strength {}{}; fit {} with {} simulations, seed {}, freed model parameters: {}.\n\n",
+        "# Study: {}\n\nOne setting for every subject: model {} scaled to each subject, strength {}{}; fit {}{} with {} simulations in all, seed {}, freed model parameters: {}.\n\n",
         study.description,
         study.model.display(),
         study
@@ -240,6 +248,10 @@ fn table_md(study: &StudyFile, rows: &[StudyRow]) -> String {
             .map_or("Fmax x mass/height".into(), |t| format!("from {}", t.display())),
         if study.strength == 1.0 { String::new() } else { format!(" x {}", study.strength) },
         study.fit.method,
+        study.fit.refine.as_ref().map_or(String::new(), |r| format!(
+            " then {r} ({} simulations of them)",
+            study.fit.refine_evaluations.map_or("its default share".into(), |n| n.to_string())
+        )),
         study.fit.max_evaluations,
         study.fit.seed,
         if study.fit.free.is_empty() {
