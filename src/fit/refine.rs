@@ -24,9 +24,8 @@
 //!
 //! [`refine_fit`] runs it inside `stance fit` (`--refine lm`, `--method lm`).
 
-use crate::fit::optimize::exact;
+use crate::fit::optimize::{check_bounds, exact, read_state, write_state};
 use crate::fit::problem::{self, Problem};
-use crate::io::write_atomic;
 use crate::monitor::Monitor;
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
@@ -226,33 +225,6 @@ pub struct Pending {
     pub g: Vec<f64>,
     pub free: Vec<usize>,
     pub rejected: u32,
-}
-
-/// Why a start is refused.
-fn check_bounds(lower: &[f64], upper: &[f64], x0: &[f64]) -> Result<(), String> {
-    let n = lower.len();
-    if n == 0 || upper.len() != n || x0.len() != n {
-        return Err(format!(
-            "{} lower bounds, {} upper bounds and {} start values: they must match and not be empty",
-            n,
-            upper.len(),
-            x0.len()
-        ));
-    }
-    for i in 0..n {
-        let (lo, hi, x) = (lower[i], upper[i], x0[i]);
-        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(format!(
-                "parameter {i}: bounds [{lo}, {hi}] must be finite with lower < upper"
-            ));
-        }
-        if !(lo <= x && x <= hi) {
-            return Err(format!(
-                "parameter {i}: start value {x} outside its bounds [{lo}, {hi}]"
-            ));
-        }
-    }
-    Ok(())
 }
 
 impl Lm {
@@ -571,25 +543,17 @@ impl Lm {
 
     /// Writes the state as JSON to `path` atomically.
     pub fn save(&self, path: &Path) -> Result<(), String> {
-        let json = serde_json::to_string_pretty(self)
-            .map_err(|e| format!("cannot serialise the refinement state: {e}"))?;
-        write_atomic(path, json).map_err(|e| e.to_string())
+        write_state(self, path, "the refinement state")
     }
 
     /// Reads a state written by [`Lm::save`].
     pub fn resume(path: &Path) -> Result<Lm, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        let state: Lm = serde_json::from_str(&text).map_err(|e| {
-            format!(
-                "{}: not a refinement state ({e}); remove it or leave out --resume",
-                path.display()
-            )
-        })?;
-        state
-            .validate()
-            .map_err(|e| format!("{}: inconsistent refinement state: {e}", path.display()))?;
-        Ok(state)
+        read_state(
+            path,
+            "refinement state",
+            "; remove it or leave out --resume",
+            Lm::validate,
+        )
     }
 
     /// Iterates until the run stops, calling `on_iteration` after each iteration and saving

@@ -72,6 +72,57 @@ fn evaluate(objective: &dyn Objective, batch: &[Vec<f64>]) -> Vec<f64> {
         .collect()
 }
 
+/// Why bounds and a start are refused: lengths that differ or are zero, bounds that are not
+/// finite with lower < upper, a start outside them.
+pub(crate) fn check_bounds(lower: &[f64], upper: &[f64], x0: &[f64]) -> Result<(), String> {
+    let n = lower.len();
+    if n == 0 || upper.len() != n || x0.len() != n {
+        return Err(format!(
+            "{} lower bounds, {} upper bounds and {} start values: they must match and not be empty",
+            n,
+            upper.len(),
+            x0.len()
+        ));
+    }
+    for i in 0..n {
+        let (lo, hi, x) = (lower[i], upper[i], x0[i]);
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(format!(
+                "parameter {i}: bounds [{lo}, {hi}] must be finite with lower < upper"
+            ));
+        }
+        if !(lo <= x && x <= hi) {
+            return Err(format!(
+                "parameter {i}: start value {x} outside its bounds [{lo}, {hi}]"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Writes a run state as JSON to `path` atomically (`what` names it in errors).
+pub(crate) fn write_state<T: Serialize>(state: &T, path: &Path, what: &str) -> Result<(), String> {
+    let json =
+        serde_json::to_string_pretty(state).map_err(|e| format!("cannot serialise {what}: {e}"))?;
+    crate::io::write_atomic(path, json).map_err(|e| e.to_string())
+}
+
+/// Reads a state written by [`write_state`] and checks it with `validate`; errors name the
+/// file and `what` it should be, followed by `hint`.
+pub(crate) fn read_state<T: DeserializeOwned>(
+    path: &Path,
+    what: &str,
+    hint: &str,
+    validate: impl Fn(&T) -> Result<(), String>,
+) -> Result<T, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let state: T = serde_json::from_str(&text)
+        .map_err(|e| format!("{}: not a {what}: {e}{hint}", path.display()))?;
+    validate(&state).map_err(|e| format!("{}: inconsistent {what}: {e}", path.display()))?;
+    Ok(state)
+}
+
 // ------------------------------------------------------------------------------------------
 // Settings shared by both methods
 
@@ -107,27 +158,7 @@ impl Settings {
         if n == 0 {
             return Err("no parameters to optimise".into());
         }
-        if self.upper.len() != n || self.x0.len() != n {
-            return Err(format!(
-                "{} lower bounds, {} upper bounds and {} start values: they must match",
-                n,
-                self.upper.len(),
-                self.x0.len()
-            ));
-        }
-        for i in 0..n {
-            let (lo, hi, x) = (self.lower[i], self.upper[i], self.x0[i]);
-            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                return Err(format!(
-                    "parameter {i}: bounds [{lo}, {hi}] must be finite with lower < upper"
-                ));
-            }
-            if !(lo <= x && x <= hi) {
-                return Err(format!(
-                    "parameter {i}: start value {x} outside its bounds [{lo}, {hi}]"
-                ));
-            }
-        }
+        check_bounds(&self.lower, &self.upper, &self.x0)?;
         let s = &self.stop;
         if !(s.stall_relative >= 0.0 && s.stall_absolute >= 0.0) {
             return Err("stall tolerances must be non-negative".into());
@@ -253,21 +284,12 @@ pub trait Minimizer: Serialize + DeserializeOwned {
 
     /// Writes the state as JSON to `path` atomically ([`crate::io::write_atomic`]).
     fn save(&self, path: &Path) -> Result<(), String> {
-        let json = serde_json::to_string_pretty(self)
-            .map_err(|e| format!("cannot serialise the optimiser state: {e}"))?;
-        crate::io::write_atomic(path, json).map_err(|e| e.to_string())
+        write_state(self, path, "the optimiser state")
     }
 
     /// Reads a state written by [`Minimizer::save`].
     fn resume(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        let state: Self = serde_json::from_str(&text)
-            .map_err(|e| format!("{}: not an optimiser state: {e}", path.display()))?;
-        state
-            .validate()
-            .map_err(|e| format!("{}: inconsistent optimiser state: {e}", path.display()))?;
-        Ok(state)
+        read_state(path, "optimiser state", "", Self::validate)
     }
 
     /// Steps until the run stops, calling `on_progress` after every batch and saving the state
