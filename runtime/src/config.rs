@@ -63,6 +63,10 @@ pub enum Method {
     /// with the runtime-parameter code in `tests/stiff_methods.rs`; 11-14 ms folded).
     #[default]
     RosenbrockW,
+    /// ROS34PW2 as a Rosenbrock method: the same integrator with the exact Jacobian of
+    /// the right-hand side ([`crate::rhs_jacobian`]), whose muscle-tendon and
+    /// joint-stiffness couplings the structured one leaves out.
+    Rosenbrock,
 }
 
 impl Method {
@@ -88,6 +92,7 @@ impl Method {
         let (rel, abs) = match self {
             Method::DormandPrince => (1e-6, 1e-8),
             Method::RosenbrockW => (3e-5, 3e-7),
+            Method::Rosenbrock => (1e-4, 1e-6),
         };
         Tolerances {
             max_steps: 200_000,

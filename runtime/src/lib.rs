@@ -22,6 +22,7 @@ mod kinematics;
 mod linalg;
 pub mod muscle;
 pub mod rhs;
+pub mod rhs_jacobian;
 pub mod simulate;
 pub mod wobbling;
 

@@ -57,3 +57,50 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
+
+/// In-place LU factorisation with partial pivoting of the `n x n` row-major `a`
+/// (`P A = L U`, unit-diagonal L below, U on and above the diagonal); `pivots[k]` is the
+/// row swapped into row k at step k. A zero pivot gives infinities or NaN, which the
+/// caller's error control rejects.
+pub(crate) fn lu_in_place(a: &mut [f64], n: usize, pivots: &mut [usize]) {
+    for k in 0..n {
+        let p = (k..n)
+            .max_by(|&i, &j| a[i * n + k].abs().total_cmp(&a[j * n + k].abs()))
+            .unwrap_or(k);
+        pivots[k] = p;
+        if p != k {
+            for c in 0..n {
+                a.swap(k * n + c, p * n + c);
+            }
+        }
+        let inv = 1.0 / a[k * n + k];
+        let (head, tail) = a.split_at_mut((k + 1) * n);
+        let row_k = &head[k * n..];
+        for row in tail.chunks_exact_mut(n) {
+            let f = row[k] * inv;
+            row[k] = f;
+            if f != 0.0 {
+                for c in k + 1..n {
+                    row[c] -= f * row_k[c];
+                }
+            }
+        }
+    }
+}
+
+/// Overwrites `b` (n) with `A^-1 b` for the factors of [`lu_in_place`].
+pub(crate) fn lu_solve(lu: &[f64], pivots: &[usize], b: &mut [f64]) {
+    let n = b.len();
+    for (k, &p) in pivots.iter().enumerate() {
+        b.swap(k, p);
+    }
+    for i in 0..n {
+        let row = &lu[i * n..i * n + i];
+        b[i] -= dot(row, &b[..i]);
+    }
+    for i in (0..n).rev() {
+        let row = &lu[i * n..(i + 1) * n];
+        let s = dot(&row[i + 1..], &b[i + 1..]);
+        b[i] = (b[i] - s) / row[i];
+    }
+}

@@ -80,6 +80,17 @@ impl<'m, D: Dynamics> Rhs<'m, D> {
     /// dy/dt at (t, y); also leaves contact forces, wrenches, tau, qdd and muscle forces
     /// of that state in the workspace.
     pub fn eval(&mut self, cfg: &RunConfig, t: f64, y: &[f64], dy: &mut [f64]) {
+        self.eval_free(cfg, t, y, dy);
+        if !cfg.locked.is_empty() {
+            let nq = self.model.nq();
+            self.hold_locked(&cfg.locked, &y[..nq]);
+            dy[nq..2 * nq].copy_from_slice(&self.qdd);
+        }
+    }
+
+    /// [`Rhs::eval`] without holding the locked coordinates: the accelerations of the
+    /// free motion (the exact Jacobian's starting point).
+    pub fn eval_free(&mut self, cfg: &RunConfig, t: f64, y: &[f64], dy: &mut [f64]) {
         let nq = self.model.nq();
         let nm = self.muscles.len();
         let (q, rest) = y.split_at(nq);
@@ -124,9 +135,6 @@ impl<'m, D: Dynamics> Rhs<'m, D> {
             &self.wrenches,
             &mut self.qdd,
         );
-        if !cfg.locked.is_empty() {
-            self.hold_locked(&cfg.locked, q);
-        }
         dy[..nq].copy_from_slice(u);
         dy[nq..2 * nq].copy_from_slice(&self.qdd);
     }

@@ -8,6 +8,7 @@ use crate::integrate::rosenbrock::Rosenbrock;
 use crate::integrate::{IntegrationError, Stats};
 use crate::jacobian::StiffSolver;
 use crate::muscle::{muscle_length, steady_state_lce, MuscleError};
+use crate::rhs_jacobian::ExactSolver;
 use crate::Dynamics;
 use stance_model::{AxisKind, Model, Motion};
 use std::fmt;
@@ -201,6 +202,8 @@ pub struct Simulator<'m, D: Dynamics> {
     rosenbrock: Rosenbrock,
     /// The W-matrix of [`Method::RosenbrockW`].
     pub stiff: StiffSolver<'m, D>,
+    /// The W-matrix of [`Method::Rosenbrock`] (exact Jacobian).
+    pub exact: ExactSolver<'m, D>,
     /// Initial state of the current run.
     y: Vec<f64>,
     /// Integrated state, and scratch for recording outputs.
@@ -222,6 +225,7 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
             integrator: Integrator::new(n),
             rosenbrock: Rosenbrock::new(n),
             stiff: StiffSolver::new(model, dynamics),
+            exact: ExactSolver::new(model, dynamics),
             y: vec![0.0; n],
             work: vec![0.0; n],
             sample: vec![0.0; n],
@@ -264,6 +268,7 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
             integrator,
             rosenbrock,
             stiff,
+            exact,
             y,
             work,
             states,
@@ -278,6 +283,16 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
         let stats = match cfg.method {
             Method::DormandPrince => integrator.integrate(
                 f,
+                0.0,
+                cfg.duration,
+                work,
+                &cfg.tolerances,
+                Some(cfg.output_dt),
+                store,
+            ),
+            Method::Rosenbrock => rosenbrock.integrate(
+                f,
+                &mut exact.bind(cfg),
                 0.0,
                 cfg.duration,
                 work,
