@@ -92,7 +92,7 @@ impl Method {
         let (rel, abs) = match self {
             Method::DormandPrince => (1e-6, 1e-8),
             Method::RosenbrockW => (3e-5, 3e-7),
-            Method::Rosenbrock => (1e-4, 1e-6),
+            Method::Rosenbrock => (3e-5, 3e-7),
         };
         Tolerances {
             max_steps: 200_000,

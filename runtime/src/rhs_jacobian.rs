@@ -44,20 +44,26 @@
 //! the friction band's edges, F_CE's clamp, the force-velocity branches); there the
 //! Jacobian is that of the side the state is on.
 //!
-//! Solving `(1/hg I - J) x = r` (hg = step size times gamma) eliminates q, a and L_CE:
+//! The u block is kept multiplied by M: `G_q = M J_uq = M d qdd/dq + dQ/dq`, `G_u`
+//! likewise, and `M J_uL` has column `-r_i F'_i` (F' the SEE slope), so that no solve
+//! with M is needed. Solving `(1/hg I - J) x = r` (hg = step size times gamma)
+//! eliminates q, a and L_CE:
 //!
 //! ```text
 //! x_a = r_a / (1/hg - D_a);   x_q = hg (r_q + x_u);   x_L = E (r_L + D_La x_a + J_Lq x_q)
-//! (I/hg - hg J_uq - J_uu - hg J_uL E J_Lq) x_u = r_u + hg J_uq r_q + J_uL E (r_L + D_La x_a + hg J_Lq r_q)
+//! (M/hg - hg G_q - G_u - hg sum_i E_i F'_i dv_i/dL_m r_i r_i^T) x_u
+//!     = M r_u + hg G_q r_q - sum_i r_i F'_i E_i (r_L + D_La x_a + hg J_Lq r_q)_i
 //! ```
 //!
-//! with `E = diag(1 / (1/hg - D_L))`: one n x n LU factorisation per step attempt.
+//! with `E = diag(1 / (1/hg - D_L))`: one n x n LU factorisation per step attempt. With
+//! locked coordinates, M is `M_FF` (zero outside the free block) and the locked rows
+//! are `x_u,k / hg = r_u,k`.
 
 use crate::config::RunConfig;
 use crate::contact::element_friction_coefficient;
 use crate::integrate::rosenbrock::WSolver;
 use crate::kinematics::{link_placement, world_pose};
-use crate::linalg::{cholesky_in_place, cholesky_solve, lu_in_place, lu_solve};
+use crate::linalg::{lu_in_place, lu_solve};
 use crate::muscle::{
     activation_rate_derivative, contraction_velocity, muscle_length, MuscleConstants,
 };
@@ -79,24 +85,24 @@ pub struct RhsJacobian<'m, D: Dynamics> {
     nq: usize,
     nm: usize,
     dy: Vec<f64>,
-    /// d udot / dq and d udot / du (n x n, row-major).
-    pub juq: Vec<f64>,
-    pub juu: Vec<f64>,
-    /// d udot / dL_CE (n x m, row-major).
-    pub jul: Vec<f64>,
+    /// The dynamics' d qdd/dq and d qdd/du at fixed tau and wrenches (n x n, row-major).
+    dqdd_dq: Vec<f64>,
+    dqdd_du: Vec<f64>,
+    /// `M J_uq` and `M J_uu` of the free motion (n x n, row-major): the generalized-force
+    /// derivatives `M d qdd/d. + dQ/d.`, so that the solves need no `M^-1`.
+    pub gq: Vec<f64>,
+    pub gu: Vec<f64>,
+    /// Mass matrix (n x n, row-major).
+    pub mass: Vec<f64>,
+    /// Per coordinate: false when locked.
+    pub free: Vec<bool>,
     /// Per muscle: d(da/dt)/da, dv/dL_m, dv/da, dv/dL_CE.
     pub d_a: Vec<f64>,
     pub dv_dlm: Vec<f64>,
     pub dv_da: Vec<f64>,
     pub dv_dl: Vec<f64>,
-    /// Generalized-force derivatives dQ/dq, dQ/du (n x n), before M^-1.
-    xq: Vec<f64>,
-    xu: Vec<f64>,
-    /// Per muscle: the SEE force's slope dF/dL_SEE, N/m.
-    see_slope: Vec<f64>,
-    mass: Vec<f64>,
-    factor: Vec<f64>,
-    inv_pivot: Vec<f64>,
+    /// Per muscle: the SEE force's slope dF/dL_SEE, N/m (`M J_uL` has column `-r F'`).
+    pub see_slope: Vec<f64>,
     col: Vec<f64>,
     /// Per contact group: the links from the root to the group's segment.
     chains: Vec<Vec<usize>>,
@@ -104,10 +110,6 @@ pub struct RhsJacobian<'m, D: Dynamics> {
     link_pos: Vec<Vector3<f64>>,
     /// Per chain coordinate: (coordinate, s_k, s_k x (V - V_k)).
     columns: Vec<(usize, Vector6<f64>, Vector6<f64>)>,
-    /// Scratch of the locked-coordinate projection.
-    lock_mass: Vec<f64>,
-    lock_work: Vec<f64>,
-    lock_free: Vec<usize>,
     fd_q: Vec<f64>,
     fd_u: Vec<f64>,
     fd_plus: Vec<f64>,
@@ -137,27 +139,22 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
             nq,
             nm,
             dy: vec![0.0; 2 * nq + 2 * nm],
-            juq: vec![0.0; nq * nq],
-            juu: vec![0.0; nq * nq],
-            jul: vec![0.0; nq * nm],
+            dqdd_dq: vec![0.0; nq * nq],
+            dqdd_du: vec![0.0; nq * nq],
+            gq: vec![0.0; nq * nq],
+            gu: vec![0.0; nq * nq],
+            mass: vec![0.0; nq * nq],
+            free: vec![true; nq],
             d_a: vec![0.0; nm],
             dv_dlm: vec![0.0; nm],
             dv_da: vec![0.0; nm],
             dv_dl: vec![0.0; nm],
-            xq: vec![0.0; nq * nq],
-            xu: vec![0.0; nq * nq],
             see_slope: vec![0.0; nm],
-            mass: vec![0.0; nq * nq],
-            factor: vec![0.0; nq * nq],
-            inv_pivot: vec![0.0; nq],
             col: vec![0.0; nq],
             chains,
             link_rot: vec![Matrix3::identity(); longest],
             link_pos: vec![Vector3::zeros(); longest],
             columns: Vec::with_capacity(longest),
-            lock_mass: vec![0.0; nq * nq],
-            lock_work: vec![0.0; nq * nq],
-            lock_free: Vec::with_capacity(nq),
             fd_q: vec![0.0; nq],
             fd_u: vec![0.0; nq],
             fd_plus: vec![0.0; nq],
@@ -181,40 +178,34 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
         let (u, rest) = rest.split_at(nq);
         let (act, lce) = rest.split_at(nm);
         self.forward_dynamics_derivatives(q, u);
-        self.xq.fill(0.0);
-        self.xu.fill(0.0);
+        self.gq.fill(0.0);
+        self.gu.fill(0.0);
         for (w, (k, b)) in self.model.wobbling.iter().zip(&cfg.wobbling) {
             for axis in 0..3 {
                 let c = w.coordinates[axis];
-                self.xq[c * nq + c] -= k[axis];
-                self.xu[c * nq + c] -= b[axis];
+                self.gq[c * nq + c] -= k[axis];
+                self.gu[c * nq + c] -= b[axis];
             }
         }
         self.add_muscles(cfg, t, q, act, lce);
         for g in 0..self.model.contacts.len() {
             self.add_contact_group(g, q, u);
         }
-        // J_u. = d qdd/d. |_{tau,w} + M^-1 X.
+        // G = M d qdd/d. + dQ/d.
         self.dynamics.mass_matrix(&mut self.ws, q, &mut self.mass);
-        self.factor.copy_from_slice(&self.mass);
-        cholesky_in_place(&mut self.factor, nq, &mut self.inv_pivot);
-        for (x, j) in [(&self.xq, &mut self.juq), (&self.xu, &mut self.juu)] {
-            add_solved_columns(&self.factor, &self.inv_pivot, x, nq, nq, &mut self.col, j);
-        }
-        // J_uL: column i is M^-1 r_i (-dF/dL_SEE).
-        self.jul.fill(0.0);
-        for (i, m) in self.rhs.muscles.iter().enumerate() {
-            self.col.fill(0.0);
-            for &(k, arm) in &m.moment_arms {
-                self.col[k] = -arm * self.see_slope[i];
-            }
-            cholesky_solve(&self.factor, &self.inv_pivot, &mut self.col);
-            for r in 0..nq {
-                self.jul[r * nm + i] = self.col[r];
+        for (d, g) in [(&self.dqdd_dq, &mut self.gq), (&self.dqdd_du, &mut self.gu)] {
+            for (m_row, g_row) in self.mass.chunks_exact(nq).zip(g.chunks_exact_mut(nq)) {
+                for (k, &m) in m_row.iter().enumerate() {
+                    if m != 0.0 {
+                        for (gc, dc) in g_row.iter_mut().zip(&d[k * nq..(k + 1) * nq]) {
+                            *gc += m * dc;
+                        }
+                    }
+                }
             }
         }
-        if !cfg.locked.is_empty() {
-            self.project_locked(&cfg.locked);
+        for (i, f) in self.free.iter_mut().enumerate() {
+            *f = !cfg.locked.contains(&i);
         }
     }
 
@@ -251,9 +242,9 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
                 self.fd_q[j] = q[j];
                 self.fd_u[j] = u[j];
                 let jac = if which == 0 {
-                    &mut self.juq
+                    &mut self.dqdd_dq
                 } else {
-                    &mut self.juu
+                    &mut self.dqdd_du
                 };
                 for r in 0..nq {
                     jac[r * nq + j] = (self.fd_plus[r] - self.col[r]) / (2.0 * h);
@@ -281,7 +272,7 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
             self.see_slope[i] = slope;
             for &(k, ak) in &m.moment_arms {
                 for &(j, aj) in &m.moment_arms {
-                    self.xq[k * nq + j] -= ak * aj * slope;
+                    self.gq[k * nq + j] -= ak * aj * slope;
                 }
             }
         }
@@ -400,72 +391,53 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
         for (ca, sa, _) in &self.columns {
             let (kqa, kba) = (k_q.transpose() * sa, k_b.transpose() * sa);
             for (cb, sb, tb) in &self.columns {
-                self.xq[ca * nq + cb] += kqa.dot(sb) + kba.dot(tb);
-                self.xu[ca * nq + cb] += kba.dot(sb);
+                self.gq[ca * nq + cb] += kqa.dot(sb) + kba.dot(tb);
+                self.gu[ca * nq + cb] += kba.dot(sb);
             }
         }
     }
 
-    /// Replaces J by the locked run's: zero rows for the locked coordinates, and
-    /// `M_FF^-1 [M J]_F` for the free ones (module docs).
-    fn project_locked(&mut self, locked: &[usize]) {
-        let (nq, nm) = (self.nq, self.nm);
-        self.lock_free.clear();
-        self.lock_free
-            .extend((0..nq).filter(|i| !locked.contains(i)));
-        let free = &self.lock_free;
-        let nf = free.len();
-        // Factor of M_FF.
-        for (a, &i) in free.iter().enumerate() {
-            for (b, &j) in free.iter().enumerate() {
-                self.lock_mass[a * nf + b] = self.mass[i * nq + j];
-            }
-        }
-        cholesky_in_place(
-            &mut self.lock_mass[..nf * nf],
-            nf,
-            &mut self.inv_pivot[..nf],
-        );
-        for (j, width) in [
-            (&mut self.juq, nq),
-            (&mut self.juu, nq),
-            (&mut self.jul, nm),
-        ] {
-            // [M J]_F, column by column, then M_FF^-1 of it.
-            for c in 0..width {
-                for (a, &i) in free.iter().enumerate() {
-                    self.lock_work[a] = (0..nq)
-                        .map(|k| self.mass[i * nq + k] * j[k * width + c])
-                        .sum();
-                }
-                cholesky_solve(
-                    &self.lock_mass[..nf * nf],
-                    &self.inv_pivot[..nf],
-                    &mut self.lock_work[..nf],
-                );
-                for r in 0..nq {
-                    j[r * width + c] = 0.0;
-                }
-                for (a, &i) in free.iter().enumerate() {
-                    j[i * width + c] = self.lock_work[a];
-                }
-            }
-        }
-    }
-
-    /// The Jacobian as a dense row-major matrix (state length squared), for tests.
+    /// The Jacobian as a dense row-major matrix (state length squared), for tests: the
+    /// free rows of the u block are `M_FF^-1` of G's, the locked rows zero.
     pub fn dense(&self) -> Vec<f64> {
         let (nq, nm) = (self.nq, self.nm);
         let n = 2 * nq + 2 * nm;
+        let free: Vec<usize> = (0..nq).filter(|&i| self.free[i]).collect();
+        let m_ff = nalgebra::DMatrix::from_fn(free.len(), free.len(), |a, b| {
+            self.mass[free[a] * nq + free[b]]
+        });
+        let chol = m_ff
+            .cholesky()
+            .expect("the mass matrix is positive definite");
+        // Columns: q, u, then L_CE (M J_uL has column -r_i F'_i).
+        let g = nalgebra::DMatrix::from_fn(free.len(), 2 * nq + nm, |a, c| {
+            let r = free[a];
+            if c < nq {
+                self.gq[r * nq + c]
+            } else if c < 2 * nq {
+                self.gu[r * nq + c - nq]
+            } else {
+                let i = c - 2 * nq;
+                let arm: f64 = self.rhs.muscles[i]
+                    .moment_arms
+                    .iter()
+                    .filter(|&&(k, _)| k == r)
+                    .map(|&(_, a)| a)
+                    .sum();
+                -arm * self.see_slope[i]
+            }
+        });
+        let ju = chol.solve(&g);
         let mut j = vec![0.0; n * n];
         for r in 0..nq {
             j[r * n + nq + r] = 1.0;
-            for c in 0..nq {
-                j[(nq + r) * n + c] = self.juq[r * nq + c];
-                j[(nq + r) * n + nq + c] = self.juu[r * nq + c];
+        }
+        for (a, &r) in free.iter().enumerate() {
+            for c in 0..2 * nq {
+                j[(nq + r) * n + c] = ju[(a, c)];
             }
-            for c in 0..nm {
-                j[(nq + r) * n + 2 * nq + nm + c] = self.jul[r * nm + c];
+            for i in 0..nm {
+                j[(nq + r) * n + 2 * nq + nm + i] = ju[(a, 2 * nq + i)];
             }
         }
         for (i, m) in self.rhs.muscles.iter().enumerate() {
@@ -478,31 +450,6 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
             }
         }
         j
-    }
-}
-
-/// `x` (rows x cols, row-major) solved column by column with the Cholesky factor and
-/// added to `out`.
-fn add_solved_columns(
-    factor: &[f64],
-    inv_pivot: &[f64],
-    x: &[f64],
-    rows: usize,
-    cols: usize,
-    col: &mut [f64],
-    out: &mut [f64],
-) {
-    for c in 0..cols {
-        for r in 0..rows {
-            col[r] = x[r * cols + c];
-        }
-        if col.iter().all(|&v| v == 0.0) {
-            continue;
-        }
-        cholesky_solve(factor, inv_pivot, col);
-        for r in 0..rows {
-            out[r * cols + c] += col[r];
-        }
     }
 }
 
@@ -720,11 +667,11 @@ impl<'m, D: Dynamics> ExactSolver<'m, D> {
         self.age = 0;
     }
 
-    /// Builds and factorises `I/hg - hg J_uq - J_uu - hg J_uL E J_Lq`.
+    /// Builds and factorises `M (I/hg - hg J_uq - J_uu - hg J_uL E J_Lq)`
+    /// (`M_FF` and identity rows with locked coordinates; module docs).
     pub fn factorize(&mut self, h_gamma: f64) {
         let j = &self.jacobian;
         let nq = j.nq;
-        let nm = j.nm;
         self.h_gamma = h_gamma;
         let inv = 1.0 / h_gamma;
         for (e, d) in self.e.iter_mut().zip(&j.dv_dl) {
@@ -732,19 +679,29 @@ impl<'m, D: Dynamics> ExactSolver<'m, D> {
         }
         for r in 0..nq {
             for c in 0..nq {
-                self.lu[r * nq + c] = -h_gamma * j.juq[r * nq + c] - j.juu[r * nq + c];
+                let m = if j.free[r] && j.free[c] {
+                    j.mass[r * nq + c] * inv
+                } else {
+                    0.0
+                };
+                self.lu[r * nq + c] = m - h_gamma * j.gq[r * nq + c] - j.gu[r * nq + c];
             }
-            self.lu[r * nq + r] += inv;
         }
-        // - hg J_uL E J_Lq, J_Lq[i][k] = -a_ik dv/dL_m: sparse in the moment arms.
+        // - hg (M J_uL) E J_Lq = - hg E F' dv/dL_m r r^T per muscle.
         for (i, m) in j.rhs.muscles.iter().enumerate() {
-            let s = h_gamma * self.e[i] * j.dv_dlm[i];
-            for &(k, arm) in &m.moment_arms {
-                let f = s * arm;
-                for r in 0..nq {
-                    self.lu[r * nq + k] += j.jul[r * nm + i] * f;
+            let s = h_gamma * self.e[i] * j.see_slope[i] * j.dv_dlm[i];
+            if s == 0.0 {
+                continue;
+            }
+            for &(k, ak) in &m.moment_arms {
+                for &(c, ac) in &m.moment_arms {
+                    self.lu[k * nq + c] -= s * ak * ac;
                 }
             }
+        }
+        for r in (0..nq).filter(|&r| !j.free[r]) {
+            self.lu[r * nq..(r + 1) * nq].fill(0.0);
+            self.lu[r * nq + r] = inv;
         }
         lu_in_place(&mut self.lu, nq, &mut self.pivots);
     }
@@ -761,24 +718,34 @@ impl<'m, D: Dynamics> ExactSolver<'m, D> {
         for (x, d) in ra.iter_mut().zip(&j.d_a) {
             *x /= inv - d;
         }
-        // b = r_u + hg J_uq r_q + J_uL E (r_L + D_La x_a + hg J_Lq r_q)
+        // b = M r_u + hg G_q r_q + sum_i (-r_i F'_i) E_i (r_L + D_La x_a + hg J_Lq r_q)_i,
+        // rows of locked coordinates r_u.
         let b = &mut self.work;
         for (row, bi) in b.iter_mut().enumerate() {
-            let jr = &j.juq[row * nq..(row + 1) * nq];
-            *bi = ru[row] + hg * crate::linalg::dot(jr, rq);
+            if !j.free[row] {
+                *bi = ru[row];
+                continue;
+            }
+            let m_row = &j.mass[row * nq..(row + 1) * nq];
+            let mut v = 0.0;
+            for (c, (&m, &x)) in m_row.iter().zip(ru.iter()).enumerate() {
+                if j.free[c] {
+                    v += m * x;
+                }
+            }
+            *bi = v + hg * crate::linalg::dot(&j.gq[row * nq..(row + 1) * nq], rq);
         }
         for (i, m) in j.rhs.muscles.iter().enumerate() {
-            let jlq_rq: f64 = m
-                .moment_arms
-                .iter()
-                .map(|&(k, arm)| -arm * j.dv_dlm[i] * rq[k])
-                .sum();
-            let s = self.e[i] * (rl[i] + j.dv_da[i] * ra[i] + hg * jlq_rq);
-            // Keep it: x_L needs r_L + D_La x_a below.
+            let r_dot: f64 = m.moment_arms.iter().map(|&(k, arm)| arm * rq[k]).sum();
+            // Keep r_L + D_La x_a for x_L below.
             rl[i] += j.dv_da[i] * ra[i];
-            if s != 0.0 {
-                for (row, bi) in b.iter_mut().enumerate() {
-                    *bi += j.jul[row * nm + i] * s;
+            let s = self.e[i] * (rl[i] - hg * j.dv_dlm[i] * r_dot);
+            let f = -j.see_slope[i] * s;
+            if f != 0.0 {
+                for &(k, arm) in &m.moment_arms {
+                    if j.free[k] {
+                        b[k] += arm * f;
+                    }
                 }
             }
         }
@@ -788,12 +755,8 @@ impl<'m, D: Dynamics> ExactSolver<'m, D> {
             *xq = hg * (*xq + xu);
         }
         for (i, m) in j.rhs.muscles.iter().enumerate() {
-            let jlq_xq: f64 = m
-                .moment_arms
-                .iter()
-                .map(|&(k, arm)| -arm * j.dv_dlm[i] * rq[k])
-                .sum();
-            rl[i] = self.e[i] * (rl[i] + jlq_xq);
+            let r_dot: f64 = m.moment_arms.iter().map(|&(k, arm)| arm * rq[k]).sum();
+            rl[i] = self.e[i] * (rl[i] - j.dv_dlm[i] * r_dot);
         }
     }
 }
