@@ -276,6 +276,19 @@ impl OpCount {
     }
 }
 
+impl Add for OpCount {
+    type Output = OpCount;
+    fn add(self, b: OpCount) -> OpCount {
+        OpCount {
+            add: self.add + b.add,
+            mul: self.mul + b.mul,
+            div: self.div + b.div,
+            neg: self.neg + b.neg,
+            trig: self.trig + b.trig,
+        }
+    }
+}
+
 impl std::fmt::Display for OpCount {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
@@ -348,7 +361,12 @@ pub fn count(order: &[Expr]) -> OpCount {
 
 /// Evaluates an expression numerically (for tests of the graph itself).
 pub fn eval(e: Expr, input: &dyn Fn(Input) -> f64) -> f64 {
-    let order = schedule(&[e]);
+    eval_all(&[e], input)[0]
+}
+
+/// Evaluates several expressions in one pass over their graph.
+pub fn eval_all(outputs: &[Expr], input: &dyn Fn(Input) -> f64) -> Vec<f64> {
+    let order = schedule(outputs);
     let mut values: HashMap<Expr, f64> = HashMap::new();
     let get = |x: Expr, values: &HashMap<Expr, f64>| match node(x) {
         Node::Const(b) => f64::from_bits(b),
@@ -368,7 +386,7 @@ pub fn eval(e: Expr, input: &dyn Fn(Input) -> f64) -> f64 {
         };
         values.insert(x, v);
     }
-    get(e, &values)
+    outputs.iter().map(|&e| get(e, &values)).collect()
 }
 
 #[cfg(test)]

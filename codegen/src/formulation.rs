@@ -488,9 +488,11 @@ pub fn mass_matrix<S: Scalar>(model: &Model, vals: &Values<S>, tf: &Transforms<S
     out
 }
 
-/// Solves M x = b in place using the tree sparsity of M (Featherstone's LTDL):
-/// `parents[k] < k` is the parent coordinate of coordinate k.
-pub fn solve_ltdl<S: Scalar>(m: &mut [S], parents: &[Option<usize>], b: &mut [S]) {
+/// Factorises M = L^T D L in place using the tree sparsity of M (Featherstone's LTDL):
+/// `parents[k] < k` is the parent coordinate of coordinate k. Afterwards the strict
+/// lower triangle of `m` holds L (unit diagonal implied) on the tree's nonzeros; returns
+/// D^-1.
+pub fn ltdl_factor<S: Scalar>(m: &mut [S], parents: &[Option<usize>]) -> Vec<S> {
     let n = parents.len();
     let mut inv_d = vec![S::c(0.0); n];
     for k in (0..n).rev() {
@@ -507,11 +509,17 @@ pub fn solve_ltdl<S: Scalar>(m: &mut [S], parents: &[Option<usize>], b: &mut [S]
             i = parents[ii];
         }
     }
-    // L^T D L x = b: back-substitute L^T, scale by D^-1, forward-substitute L.
+    inv_d
+}
+
+/// Solves L^T D L x = b in place with the factors of [`ltdl_factor`]: back-substitute
+/// L^T, scale by D^-1, forward-substitute L.
+pub fn ltdl_solve<S: Scalar>(l: &[S], inv_d: &[S], parents: &[Option<usize>], b: &mut [S]) {
+    let n = parents.len();
     for k in (0..n).rev() {
         let mut i = parents[k];
         while let Some(ii) = i {
-            b[ii] = b[ii] - m[k * n + ii] * b[k];
+            b[ii] = b[ii] - l[k * n + ii] * b[k];
             i = parents[ii];
         }
     }
@@ -521,10 +529,17 @@ pub fn solve_ltdl<S: Scalar>(m: &mut [S], parents: &[Option<usize>], b: &mut [S]
     for k in 0..n {
         let mut i = parents[k];
         while let Some(ii) = i {
-            b[k] = b[k] - m[k * n + ii] * b[ii];
+            b[k] = b[k] - l[k * n + ii] * b[ii];
             i = parents[ii];
         }
     }
+}
+
+/// Solves M x = b in place using the tree sparsity of M: [`ltdl_factor`] then
+/// [`ltdl_solve`].
+pub fn solve_ltdl<S: Scalar>(m: &mut [S], parents: &[Option<usize>], b: &mut [S]) {
+    let inv_d = ltdl_factor(m, parents);
+    ltdl_solve(m, &inv_d, parents, b);
 }
 
 /// Accelerations from generalized forces and segment wrenches.
