@@ -1,6 +1,7 @@
 //! Rust emitter: turns the symbolic formulation of one model into a formatted module
 //! with flattened functions, each headed by its operation count, and an info table.
 
+use crate::derivative;
 use crate::expr::{self, count, node, schedule, Expr, Input, Node, OpCount};
 use crate::formulation::{self as f, Values};
 use proc_macro2::{Ident, Literal, Span, TokenStream};
@@ -89,18 +90,24 @@ struct Body {
     /// How many of `ops.trig` are sines and cosines of coordinates, read from the table
     /// of `trig` instead of computed in the body.
     table: usize,
+    /// More of the `_with_trig` function's documentation, after the count.
+    note: Option<String>,
 }
 
 impl Body {
     fn new(outputs: &[Expr]) -> Body {
-        let order = schedule(outputs);
-        let ops = count(&order);
+        Body::of(&schedule(outputs), HashMap::new())
+    }
+
+    /// The body computing the nodes `order` (each after its operands), reading the
+    /// values in `names` (computed elsewhere) by those names.
+    fn of(order: &[Expr], mut names: HashMap<Expr, TokenStream>) -> Body {
+        let ops = count(order);
         // Sines and cosines of the coordinates are read from the `trig` table, not computed.
         let table = order
             .iter()
             .filter(|&&e| matches!(node(e), Node::Sin(a) | Node::Cos(a) if matches!(node(a), Node::Input(Input::Q(_)))))
             .count();
-        let mut names: HashMap<Expr, TokenStream> = HashMap::new();
         let mut tokens = TokenStream::new();
         for (k, &e) in order.iter().enumerate() {
             let n = node(e);
@@ -170,11 +177,19 @@ impl Body {
             names,
             ops,
             table,
+            note: None,
         }
     }
 
     fn value(&self, e: Expr) -> TokenStream {
         operand(e, &self.names)
+    }
+
+    fn store_at(&mut self, target: &str, k: usize, e: Expr) {
+        let t = Ident::new(target, Span::call_site());
+        let v = self.value(e);
+        let k = Literal::usize_unsuffixed(k);
+        self.tokens.extend(quote!(#t[#k] = #v;));
     }
 
     fn stores(&mut self, target: &str, values: &[Expr]) {
@@ -193,6 +208,153 @@ fn operand(e: Expr, names: &HashMap<Expr, TokenStream>) -> TokenStream {
         Node::Input(i) => input_tokens(i),
         _ => names[&e].clone(),
     }
+}
+
+/// One store of a split function: `target[index] = value`.
+type Store = (&'static str, usize, Expr);
+
+/// A function whose graph is too large to compile quickly as one body, split: `main`
+/// computes what more than one part needs (and its own stores), keeps the values that the
+/// parts read in an array `s`, and calls one function per part for the rest. Every node
+/// is still computed once: a node that two parts need belongs to `main`.
+struct Split {
+    main: Body,
+    /// (label, what it computes, body) per part that computes anything of its own.
+    parts: Vec<(String, String, Body)>,
+    /// Length of `s`.
+    shared: usize,
+    /// Operations of `main` and every part together: those of the whole graph.
+    total: OpCount,
+    table: usize,
+}
+
+/// Nodes needed by `main` and by more than one part stay in `main`; each part gets the
+/// nodes only it needs. `parts`: (label, what it computes, stores). `keep`: values that
+/// `main` needs after the parts ran (it names them).
+fn split(main: &[Store], keep: &[Expr], parts: Vec<(String, String, Vec<Store>)>) -> Split {
+    let main: Vec<Store> = main
+        .iter()
+        .copied()
+        .chain(keep.iter().map(|&e| ("", 0, e)))
+        .collect();
+    let all: Vec<Expr> = main
+        .iter()
+        .chain(parts.iter().flat_map(|(_, _, p)| p.iter()))
+        .map(|s| s.2)
+        .collect();
+    let order = schedule(&all);
+    // Owner of every scheduled node: the part (1-based) that alone needs it, or 0.
+    let mut owner: HashMap<Expr, usize> = HashMap::new();
+    let groups = std::iter::once(main.to_vec()).chain(parts.iter().map(|(_, _, p)| p.clone()));
+    for (g, stores) in groups.enumerate() {
+        let outs: Vec<Expr> = stores.iter().map(|s| s.2).collect();
+        for e in schedule(&outs) {
+            owner
+                .entry(e)
+                .and_modify(|o| {
+                    if *o != g {
+                        *o = 0
+                    }
+                })
+                .or_insert(g);
+        }
+    }
+    let main_order: Vec<Expr> = order.iter().copied().filter(|e| owner[e] == 0).collect();
+    let mut body = Body::of(&main_order, HashMap::new());
+    for &(target, k, e) in main.iter().filter(|s| !s.0.is_empty()) {
+        body.store_at(target, k, e);
+    }
+    // The values of `main` that a part reads, numbered in `s` as first read.
+    let mut index: HashMap<Expr, usize> = HashMap::new();
+    let mut bodies = vec![];
+    let mut total = body.ops;
+    let mut table = body.table;
+    for (g, (label, what, stores)) in parts.into_iter().enumerate() {
+        let own: Vec<Expr> = order
+            .iter()
+            .copied()
+            .filter(|e| owner[e] == g + 1)
+            .collect();
+        let reads: Vec<Expr> = own
+            .iter()
+            .flat_map(|&e| expr::operands(node(e)).into_iter().flatten())
+            .chain(stores.iter().map(|s| s.2))
+            .filter(|x| owner.get(x) == Some(&0))
+            .collect();
+        let mut names = HashMap::new();
+        for x in reads {
+            let next = index.len();
+            let k = Literal::usize_unsuffixed(*index.entry(x).or_insert(next));
+            names.insert(x, quote!(s[#k]));
+        }
+        if own.is_empty() {
+            // Nothing of its own to compute: `main` stores it.
+            for (target, k, e) in stores {
+                body.store_at(target, k, e);
+            }
+            continue;
+        }
+        let mut part = Body::of(&own, names);
+        for (target, k, e) in stores {
+            part.store_at(target, k, e);
+        }
+        total = total + part.ops;
+        table += part.table;
+        bodies.push((label, what, part));
+    }
+    let mut kept: Vec<(usize, Expr)> = index.iter().map(|(&e, &k)| (k, e)).collect();
+    kept.sort();
+    let shared = kept.len();
+    for (k, e) in kept {
+        let v = body.value(e);
+        let k = Literal::usize_unsuffixed(k);
+        body.tokens.extend(quote!(s[#k] = #v;));
+    }
+    Split {
+        main: body,
+        parts: bodies,
+        shared,
+        total,
+        table,
+    }
+}
+
+/// The strict ancestors of coordinate `k` in the tree of coordinates, nearest first.
+fn ancestors(parents: &[Option<usize>], k: usize) -> impl Iterator<Item = usize> + '_ {
+    std::iter::successors(parents[k], move |&i| parents[i])
+}
+
+/// The LTDL solve of `forward_dynamics_derivatives` on the rows of its two n x n outputs
+/// at once (2 n right-hand sides): a call of `rows_solve` with the factors, whose steps
+/// are loops over a row that the compiler vectorises. As loops instead of one scalar solve
+/// per column it is a few statements instead of about 11,000 (for the reference model),
+/// so that the crate compiles in reasonable time; it gives up skipping the entries known
+/// to be zero. Reads the factors from `main`'s names.
+fn rows_solve(main: &Body, sys: &derivative::System) -> (TokenStream, OpCount, &'static str) {
+    let n = sys.parents.len();
+    let pairs = ltdl_pairs(&sys.parents);
+    let l = pairs.iter().map(|&(k, i)| main.value(sys.l[k * n + i]));
+    let d = sys.scaling().into_iter().map(|e| main.value(e));
+    let tokens = quote! {
+        rows_solve(dqdd_dq, dqdd_du, &[#(#l),*], &[#(#d),*]);
+    };
+    // Each row step: 2 n multiplications and subtractions, twice per factor entry (back
+    // and forward substitution); each scaling 2 n multiplications.
+    let rows = 2 * pairs.len();
+    let ops = OpCount {
+        add: rows * 2 * n,
+        mul: rows * 2 * n + n * 2 * n,
+        ..OpCount::default()
+    };
+    (tokens, ops, "`rows_solve` solves the 2 NQ columns in place")
+}
+
+/// The tree's nonzeros of L below the diagonal, (k, i) with i a strict ancestor of k,
+/// by k ascending.
+fn ltdl_pairs(parents: &[Option<usize>]) -> Vec<(usize, usize)> {
+    (0..parents.len())
+        .flat_map(|k| ancestors(parents, k).map(move |i| (k, i)))
+        .collect()
 }
 
 fn inputs(kind: fn(u32) -> Input, n: usize) -> Vec<Expr> {
@@ -272,11 +434,13 @@ fn function(
     };
     let wrapper_doc =
         format!(" [`{with_trig}`] with the sines and cosines computed from `q` first.");
+    let note = body.note.map(|n| quote!(#[doc = ""] #[doc = #n]));
     quote! {
         #[doc = #doc]
         #[doc = ""]
         #[doc = " `t`: sines and cosines of `q` from [`trig`]."]
         #[doc = #ops]
+        #note
         #[allow(unused_variables)]
         #[inline(never)]
         pub fn #with_trig(#param t: &[f64; 2 * NQ], #args) #ret { #tokens }
@@ -291,6 +455,83 @@ fn function(
             #with_trig(#param_call &t, #call)
         }
     }
+}
+
+fn total_minus(a: OpCount, b: OpCount) -> OpCount {
+    OpCount {
+        add: a.add - b.add,
+        mul: a.mul - b.mul,
+        div: a.div - b.div,
+        neg: a.neg - b.neg,
+        trig: a.trig - b.trig,
+    }
+}
+
+/// [`function`] for a [`Split`] graph: the `_with_trig` body is `main`'s, followed by a
+/// call of each part (`name_part_LABEL`, private, taking `s` after `t`); the counts in the
+/// docs and the report are those of the whole.
+/// `after`: statements of `main` after the parts, costing `after_ops` (`what` says what
+/// they do, for the docs); they may read the values of `keep` of [`split`].
+fn split_function(
+    variant: Variant,
+    sig: &Signature,
+    split: Split,
+    after: (TokenStream, OpCount, &str),
+    trig_ops: OpCount,
+    report: &mut Vec<FunctionReport>,
+) -> TokenStream {
+    let Split {
+        mut main,
+        parts,
+        shared,
+        total,
+        table,
+    } = split;
+    let (param, param_call) = match variant {
+        Variant::Folded => (quote!(), quote!()),
+        Variant::Param => (quote!(p: &[f64; NPARAM],), quote!(p,)),
+    };
+    let (args, call) = (&sig.args, &sig.call);
+    let ns = Literal::usize_unsuffixed(shared);
+    let main_ops = main.ops;
+    let with_trig = format_ident!("{}_with_trig", sig.name);
+    let mut items = TokenStream::new();
+    let mut calls = TokenStream::new();
+    let mut labels = vec![];
+    for (label, what, part) in parts {
+        let name = format_ident!("{}_part_{}", sig.name, label);
+        let doc = format!(
+            " Part {label} of [`{with_trig}`]: {what}, reading the values that it shares with the other parts from `s`. Operation count: {}.",
+            part.ops
+        );
+        let tokens = part.tokens;
+        items.extend(quote! {
+            #[doc = #doc]
+            #[allow(unused_variables)]
+            #[inline(never)]
+            fn #name(#param t: &[f64; 2 * NQ], s: &[f64; #ns], #args) { #tokens }
+        });
+        calls.extend(quote!(#name(#param_call t, &s, #call);));
+        labels.push(label);
+    }
+    let tokens = main.tokens;
+    let (after, after_ops, what) = after;
+    main.tokens = quote! {
+        let mut s = [0.0f64; #ns];
+        #tokens
+        #calls
+        #after
+    };
+    main.ops = total + after_ops;
+    main.table = table;
+    main.note = Some(format!(
+        " Split so that it compiles in reasonable time: this body computes {main_ops} of the operations (those that more than one part needs) and keeps {shared} values in `s`; the parts {} compute {}; then {what} ({after_ops}).",
+        labels.join(", "),
+        total_minus(total, main_ops),
+    ));
+    let mut tokens = function(variant, sig, main, quote!(), trig_ops, report);
+    tokens.extend(items);
+    tokens
 }
 
 fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) -> TokenStream {
@@ -422,6 +663,56 @@ fn functions(model: &Model, variant: Variant, report: &mut Vec<FunctionReport>) 
         Some((t, v)),
         &mut out,
     );
+    let sys = derivative::system(model, &vals, &s.q, &s.u, &s.tau, &s.w);
+    // One part per coordinate j: columns j of both right-hand sides, written into the
+    // outputs, which the rows solve then turns into the derivatives in place.
+    let n = model.nq();
+    let main: Vec<Store> = sys
+        .qdd
+        .iter()
+        .enumerate()
+        .map(|(i, &e)| ("qdd", i, e))
+        .collect();
+    let parts = (0..n)
+        .map(|j| {
+            let stores = (0..n)
+                .flat_map(|i| {
+                    [
+                        ("dqdd_dq", i * n + j, sys.rhs_q[i * n + j]),
+                        ("dqdd_du", i * n + j, sys.rhs_u[i * n + j]),
+                    ]
+                })
+                .collect();
+            let label = format!("{j}");
+            let what = format!(
+                "columns {j} (coordinate `{}`) of the right-hand sides",
+                model.coordinates[j].name
+            );
+            (label, what, stores)
+        })
+        .collect();
+    // The factors, for the rows solve after the parts.
+    let mut keep = sys.scaling();
+    keep.extend(
+        ltdl_pairs(&sys.parents)
+            .into_iter()
+            .map(|(k, i)| sys.l[k * n + i]),
+    );
+    let split = split(&main, &keep, parts);
+    let solve = rows_solve(&split.main, &sys);
+    out.extend(split_function(
+        variant,
+        &Signature {
+            name: "forward_dynamics_derivatives",
+            doc: " `forward_dynamics` and its derivatives with respect to `q` and `u`, `tau` and `w` held: `dqdd_dq[i * NQ + j]` = d qdd_i / d q_j, `dqdd_du[i * NQ + j]` = d qdd_i / d u_j. Formulation: `M d(qdd)/dx = -d(ID)/dx` at fixed qdd (inverse dynamics, Carpentier & Mansard 2018), solved with the LTDL factors of the forward dynamics; see `stance_codegen::derivative`.",
+            args: quote!(q: &[f64; NQ], u: &[f64; NQ], tau: &[f64; NQ], w: &[f64; 6 * NSEGMENT], qdd: &mut [f64; NQ], dqdd_dq: &mut [f64; NQ * NQ], dqdd_du: &mut [f64; NQ * NQ]),
+            call: quote!(q, u, tau, w, qdd, dqdd_dq, dqdd_du),
+        },
+        split,
+        solve,
+        trig_ops,
+        report,
+    ));
     expr::reset();
     out
 }
@@ -521,6 +812,49 @@ fn trig_table(model: &Model) -> TokenStream {
     }
 }
 
+/// `rows_solve`: the LTDL solve of `forward_dynamics_derivatives` on whole rows.
+fn rows_helpers(model: &Model) -> TokenStream {
+    let pairs = ltdl_pairs(&model.dof_parents());
+    let nnz = pairs.len();
+    let pair_tokens = pairs.iter().map(|&(k, i)| quote!((#k, #i)));
+    let doc = format!(
+        " Solves L^T D L X = B in place for the 2 NQ columns of `a` and `b` (n x n row-major each), from the factors of [`LTDL_PAIRS`] and the scaling `d` (D^-1, or -D^-1 to solve for -X). Operation count: {} mul, {} add/sub.",
+        2 * nnz * 2 * model.nq() + model.nq() * 2 * model.nq(),
+        2 * nnz * 2 * model.nq()
+    );
+    quote! {
+        /// (k, i): the entries L[k][i] of the LTDL factors of the mass matrix that the tree
+        /// makes nonzero (i an ancestor of k), by k ascending.
+        pub const LTDL_PAIRS: [(usize, usize); #nnz] = [#(#pair_tokens),*];
+        #[doc = #doc]
+        #[inline(never)]
+        fn rows_solve(a: &mut [f64; NQ * NQ], b: &mut [f64; NQ * NQ], l: &[f64; #nnz], d: &[f64; NQ]) {
+            // Row `to` less `x` times row `from`, in both matrices.
+            fn sub(a: &mut [f64; NQ * NQ], b: &mut [f64; NQ * NQ], to: usize, from: usize, x: f64) {
+                let (to, from) = (to * NQ, from * NQ);
+                for c in 0..NQ {
+                    a[to + c] -= x * a[from + c];
+                    b[to + c] -= x * b[from + c];
+                }
+            }
+            // L^T back-substitution, tips to root: row k is final when its pairs are used.
+            for (&(k, i), &x) in LTDL_PAIRS.iter().zip(l).rev() {
+                sub(a, b, i, k, x);
+            }
+            for (k, &d) in d.iter().enumerate() {
+                for c in 0..NQ {
+                    a[k * NQ + c] *= d;
+                    b[k * NQ + c] *= d;
+                }
+            }
+            // L forward substitution, root to tips.
+            for (&(k, i), &x) in LTDL_PAIRS.iter().zip(l) {
+                sub(a, b, k, i, x);
+            }
+        }
+    }
+}
+
 /// Generates the module for one model: sizes, info table, folded and param functions,
 /// and the two types that implement `stance_runtime::Dynamics`.
 pub fn generate(model: &Model) -> Generated {
@@ -542,6 +876,7 @@ pub fn generate(model: &Model) -> Generated {
     let param = functions(model, Variant::Param, &mut report);
     let table = info_table(model);
     let trig = trig_table(model);
+    let rows = rows_helpers(model);
     let folded_parameters = model.parameters().into_iter().map(literal);
     let segment_names = model.segments.iter().map(|s| s.name.as_str());
     let contact_names = model.contact_points.iter().map(|c| c.name.as_str());
@@ -577,6 +912,7 @@ pub fn generate(model: &Model) -> Generated {
             /// Every state index with its joint, axis and sign.
             #table
             #trig
+            #rows
 
             /// Masses, inertias and lengths folded in as literals.
             pub mod folded {

@@ -85,7 +85,7 @@ fn every_function_parses_and_is_headed_by_its_operation_count() {
                 (format!("{module}::{}_with_trig", r.name), r.ops.to_string())
             })
             .collect();
-        assert_eq!(counts.len(), 16, "{name}: 8 functions in 2 variants");
+        assert_eq!(counts.len(), 18, "{name}: 9 functions in 2 variants");
         let mut headed = 0;
         for (path, f) in &fns {
             let d = doc(&f.attrs);
@@ -103,8 +103,29 @@ fn every_function_parses_and_is_headed_by_its_operation_count() {
                 );
             }
         }
-        // trig, and per variant 8 functions with the table and 8 wrappers computing it.
-        assert_eq!(headed, 1 + 2 * 16, "{name}");
+        // trig, per variant 9 functions with the table and 9 wrappers computing it, and
+        // the parts of the split derivatives, each called by its function.
+        let parts: Vec<&String> = fns
+            .iter()
+            .map(|(p, _)| p)
+            .filter(|p| p.contains("forward_dynamics_derivatives_part_"))
+            .collect();
+        assert!(!parts.is_empty(), "{name}: the derivatives are split");
+        assert_eq!(headed, 1 + 2 * 18 + parts.len(), "{name}");
+        for part in parts {
+            let (module, part_name) = part.split_once("::").expect("in a variant module");
+            let caller = &fns
+                .iter()
+                .find(|(p, _)| *p == format!("{module}::forward_dynamics_derivatives_with_trig"))
+                .expect("the split function")
+                .1;
+            let mut called = vec![];
+            idents(caller.block.to_token_stream(), &mut called);
+            assert!(
+                called.iter().any(|c| c == part_name),
+                "{name}: {part} is not called"
+            );
+        }
         let revolute = model
             .coordinates
             .iter()
@@ -138,11 +159,30 @@ fn no_temporary_is_unused_or_computed_twice() {
                 (format!("{module}::{}_with_trig", r.name), r.ops.total())
             })
             .collect();
+        // The rows solve of the derivatives is loops, not lets: its count is in its doc.
+        let fns = functions(&generated.source);
+        let rows_solve = &fns
+            .iter()
+            .find(|(p, _)| p == "rows_solve")
+            .expect("rows_solve")
+            .1;
+        let rows_doc = doc(&rows_solve.attrs);
+        let rows_ops: usize = rows_doc
+            .split("Operation count: ")
+            .nth(1)
+            .expect("a count")
+            .split(", ")
+            .map(|term| term.split(' ').next().unwrap().parse::<usize>().unwrap())
+            .sum();
+        // Lets per function, the parts of a split function counted with it.
+        let mut lets_of: HashMap<String, usize> = HashMap::new();
         let mut checked = 0;
-        for (path, f) in functions(&generated.source) {
-            if !path.ends_with("_with_trig") {
-                continue;
-            }
+        for (path, f) in fns {
+            let owner = match path.split_once("_part_") {
+                Some((base, _)) => format!("{base}_with_trig"),
+                None if path.ends_with("_with_trig") => path.clone(),
+                None => continue,
+            };
             // The names read anywhere in the body (a let's own name is not read by it; the
             // order of definitions and reads is the compiler's to check).
             let mut read = HashSet::new();
@@ -163,6 +203,11 @@ fn no_temporary_is_unused_or_computed_twice() {
                 let syn::Stmt::Local(local) = stmt else {
                     continue;
                 };
+                let init = &local.init.as_ref().expect("initialised").expr;
+                if matches!(**init, syn::Expr::Repeat(_)) {
+                    // `let mut s = [0.0; N]`: the values a split function's parts share.
+                    continue;
+                }
                 lets += 1;
                 let syn::Pat::Ident(p) = &local.pat else {
                     panic!("{name}: {path}: a let without a name")
@@ -184,13 +229,21 @@ fn no_temporary_is_unused_or_computed_twice() {
                     "{name}: {path}: {bound} = {init} is never read"
                 );
             }
+            *lets_of.entry(owner).or_default() += lets;
+        }
+        for (path, lets) in lets_of {
+            let solve = if path.ends_with("forward_dynamics_derivatives_with_trig") {
+                rows_ops
+            } else {
+                0
+            };
             assert_eq!(
-                Some(&lets),
+                Some(&(lets + solve)),
                 ops.get(&path),
                 "{name}: {path}: one let per operation"
             );
             checked += 1;
         }
-        assert_eq!(checked, 16, "{name}");
+        assert_eq!(checked, 18, "{name}");
     }
 }

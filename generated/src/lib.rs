@@ -121,6 +121,21 @@ impl Dynamics for Engine {
         dispatch!(self, ws, |d, w| d
             .forward_dynamics(w, q, u, tau, wrenches, qdd))
     }
+    fn forward_dynamics_derivatives(
+        &self,
+        ws: &mut EngineWorkspace,
+        q: &[f64],
+        u: &[f64],
+        tau: &[f64],
+        wrenches: &[f64],
+        qdd: &mut [f64],
+        dqdd_dq: &mut [f64],
+        dqdd_du: &mut [f64],
+    ) {
+        dispatch!(self, ws, |d, w| d.forward_dynamics_derivatives(
+            w, q, u, tau, wrenches, qdd, dqdd_dq, dqdd_du
+        ))
+    }
     fn reaction_loads(
         &self,
         ws: &mut EngineWorkspace,

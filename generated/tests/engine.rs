@@ -176,6 +176,64 @@ fn the_engine_forwards_every_method_unchanged() {
         Folded.contact_kinematics(&mut wf, &q, &u, &mut xb, &mut vb, &mut pb);
         assert_eq!((&xa, &va, &pa), (&xb, &vb, &pb));
         assert_eq!(e.energy(&mut we, &q, &u), Folded.energy(&mut wf, &q, &u));
+        let n = s.nq;
+        let mut da = [vec![0.0; n], vec![0.0; n * n], vec![0.0; n * n]];
+        let mut db = da.clone();
+        let [qa, dqa, dua] = &mut da;
+        e.forward_dynamics_derivatives(&mut we, &q, &u, &tau, &w, qa, dqa, dua);
+        let [qb, dqb, dub] = &mut db;
+        Folded.forward_dynamics_derivatives(&mut wf, &q, &u, &tau, &w, qb, dqb, dub);
+        assert_eq!(da, db);
+    }
+}
+
+/// qdd, d qdd / dq, d qdd / du of `d` at one state.
+fn derivatives<D: Dynamics>(
+    d: &D,
+    ws: &mut D::Workspace,
+    [q, u, tau, w]: &[Vec<f64>; 4],
+) -> [Vec<f64>; 3] {
+    let n = q.len();
+    let [mut a, mut b, mut c] = [vec![0.0; n], vec![0.0; n * n], vec![0.0; n * n]];
+    d.forward_dynamics_derivatives(ws, q, u, tau, w, &mut a, &mut b, &mut c);
+    [a, b, c]
+}
+
+/// The derivatives through the engine of each kind are that kind's: generated code for
+/// both trees that have it (runtime parameters for other numbers), the generic finite
+/// differences otherwise.
+#[test]
+fn the_engine_dispatches_the_derivatives() {
+    for (model, kind) in [
+        (load("mclean2003"), EngineKind::Folded),
+        (load("mclean2003_knee_rotation"), EngineKind::Folded),
+        (heavier(), EngineKind::Param),
+    ] {
+        let e = Engine::for_model(&model);
+        assert_eq!(e.kind(), kind, "{}", model.name);
+        let generic = GenericDynamics::new(model.clone());
+        let mut renamed = model.clone();
+        renamed.name = "generic_copy".into();
+        let fallback = Engine::for_model(&renamed);
+        assert_eq!(fallback.kind(), EngineKind::Generic);
+        let (mut we, mut wg, mut wf) = (e.workspace(), generic.workspace(), fallback.workspace());
+        for s in states(&e) {
+            let by_engine = derivatives(&e, &mut we, &s);
+            let by_generic = derivatives(&generic, &mut wg, &s);
+            assert_eq!(
+                derivatives(&fallback, &mut wf, &s),
+                by_generic,
+                "{}",
+                model.name
+            );
+            for k in 0..3 {
+                assert!(
+                    relative_difference(&by_engine[k], &by_generic[k]) < 1e-6,
+                    "{}: output {k}",
+                    model.name
+                );
+            }
+        }
     }
 }
 

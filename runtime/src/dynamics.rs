@@ -43,6 +43,23 @@ pub trait Dynamics: Send + Sync {
         wrenches: &[f64],
         qdd: &mut [f64],
     );
+    /// [`Dynamics::forward_dynamics`] and its derivatives with respect to the
+    /// coordinates and the speeds, `tau` and `wrenches` held (wrenches stay fixed in the
+    /// segment frames): `qdd`: n; `dqdd_dq`, `dqdd_du`: n x n, row-major, entry
+    /// `[i * n + j]` = d qdd_i / d q_j (resp. d u_j), in 1/s^2 per unit of q_j
+    /// (resp. 1/s per unit of u_j).
+    #[allow(clippy::too_many_arguments)]
+    fn forward_dynamics_derivatives(
+        &self,
+        ws: &mut Self::Workspace,
+        q: &[f64],
+        u: &[f64],
+        tau: &[f64],
+        wrenches: &[f64],
+        qdd: &mut [f64],
+        dqdd_dq: &mut [f64],
+        dqdd_du: &mut [f64],
+    );
     /// `loads`: 6 s. Joint reaction loads for a motion with accelerations `qdd`.
     fn reaction_loads(
         &self,
@@ -111,7 +128,8 @@ pub struct CoordinateInfo {
 /// ```
 ///
 /// - `functions`: the module holding `mass_matrix_with_trig`, `bias_with_trig`,
-///   `forward_dynamics_with_trig`, `reaction_loads_with_trig`, `segment_poses_with_trig`,
+///   `forward_dynamics_with_trig`, `forward_dynamics_derivatives_with_trig`,
+///   `reaction_loads_with_trig`, `segment_poses_with_trig`,
 ///   `contact_points_with_trig`, `contact_kinematics_with_trig` and `energy_with_trig`,
 ///   each taking (the parameters,) the trig table `t`, then fixed-size arrays in the
 ///   order of the trait method's slices.
@@ -171,6 +189,23 @@ macro_rules! impl_generated_dynamics {
                     let q = fixed(q);
                     $module::forward_dynamics_with_trig(
                         $(&self.$field,)? ws.of(q), q, fixed(u), fixed(tau), fixed(w), fixed_mut(qdd),
+                    )
+                }
+                fn forward_dynamics_derivatives(
+                    &self,
+                    ws: &mut $ws,
+                    q: &[f64],
+                    u: &[f64],
+                    tau: &[f64],
+                    w: &[f64],
+                    qdd: &mut [f64],
+                    dqdd_dq: &mut [f64],
+                    dqdd_du: &mut [f64],
+                ) {
+                    let q = fixed(q);
+                    $module::forward_dynamics_derivatives_with_trig(
+                        $(&self.$field,)? ws.of(q), q, fixed(u), fixed(tau), fixed(w), fixed_mut(qdd),
+                        fixed_mut(dqdd_dq), fixed_mut(dqdd_du),
                     )
                 }
                 fn reaction_loads(

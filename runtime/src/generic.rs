@@ -50,7 +50,23 @@ pub struct GenericWorkspace {
     u_vec: Vec<SVec>,
     d: Vec<f64>,
     u_scalar: Vec<f64>,
+    /// Finite differences: the shifted coordinates or speeds, and the accelerations at
+    /// the forward and the backward shift (n each), so that derivatives do not allocate.
+    shifted: Vec<f64>,
+    qdd_plus: Vec<f64>,
+    qdd_minus: Vec<f64>,
 }
+
+/// Relative step in the coordinates of the central differences of [`GenericDynamics`]'s
+/// `forward_dynamics_derivatives`: about the cube root of f64's epsilon, which balances
+/// the truncation error (~ h^2) against the rounding error (~ eps / h), so that both are
+/// near 1e-10 of the accelerations' scale.
+pub const COORDINATE_STEP: f64 = 6e-6;
+
+/// Relative step in the speeds. The accelerations are quadratic in the speeds, so that
+/// a central difference has no truncation error there, and a large step leaves only a
+/// small rounding error (~ 1e-13 of the accelerations' scale).
+pub const SPEED_STEP: f64 = 1e-3;
 
 impl GenericDynamics {
     pub fn new(model: Model) -> Self {
@@ -265,6 +281,9 @@ impl Dynamics for GenericDynamics {
             u_vec: vec![SVec::zeros(); n],
             d: vec![0.0; n],
             u_scalar: vec![0.0; n],
+            shifted: vec![0.0; self.model.nq()],
+            qdd_plus: vec![0.0; self.model.nq()],
+            qdd_minus: vec![0.0; self.model.nq()],
         }
     }
 
@@ -307,6 +326,52 @@ impl Dynamics for GenericDynamics {
         self.load_wrenches(ws, Some(wrenches));
         self.articulate(ws, tau);
         self.accelerate(ws, qdd);
+    }
+
+    /// Central finite differences of [`Dynamics::forward_dynamics`] (the oracle that the
+    /// generated derivatives are tested against): coordinate j is shifted by
+    /// `h_j = COORDINATE_STEP * max(1, |q_j|)`, speed j by `SPEED_STEP * max(1, |u_j|)`,
+    /// each rounded so that `x_j + h_j` is exact. 4 n + 1 forward-dynamics calls.
+    fn forward_dynamics_derivatives(
+        &self,
+        ws: &mut GenericWorkspace,
+        q: &[f64],
+        u: &[f64],
+        tau: &[f64],
+        wrenches: &[f64],
+        qdd: &mut [f64],
+        dqdd_dq: &mut [f64],
+        dqdd_du: &mut [f64],
+    ) {
+        let n = self.model.nq();
+        assert_eq!(q.len(), n, "q has the wrong length");
+        assert_eq!(u.len(), n, "u has the wrong length");
+        assert_eq!(dqdd_dq.len(), n * n, "dqdd_dq has the wrong length");
+        assert_eq!(dqdd_du.len(), n * n, "dqdd_du has the wrong length");
+        self.forward_dynamics(ws, q, u, tau, wrenches, qdd);
+        // Taken out of the workspace (no allocation) so that the forward dynamics can
+        // borrow it while they are read.
+        let mut x = std::mem::take(&mut ws.shifted);
+        let mut plus = std::mem::take(&mut ws.qdd_plus);
+        let mut minus = std::mem::take(&mut ws.qdd_minus);
+        for (speeds, out) in [(false, &mut *dqdd_dq), (true, &mut *dqdd_du)] {
+            x.copy_from_slice(if speeds { u } else { q });
+            let step = if speeds { SPEED_STEP } else { COORDINATE_STEP };
+            for j in 0..n {
+                let x0 = x[j];
+                let h = (x0 + step * x0.abs().max(1.0)) - x0;
+                for (shift, acc) in [(h, &mut plus), (-h, &mut minus)] {
+                    x[j] = x0 + shift;
+                    let (qq, uu) = if speeds { (q, &x[..]) } else { (&x[..], u) };
+                    self.forward_dynamics(ws, qq, uu, tau, wrenches, acc);
+                }
+                x[j] = x0;
+                for i in 0..n {
+                    out[i * n + j] = (plus[i] - minus[i]) / (2.0 * h);
+                }
+            }
+        }
+        (ws.shifted, ws.qdd_plus, ws.qdd_minus) = (x, plus, minus);
     }
 
     fn reaction_loads(
