@@ -1,5 +1,6 @@
 //! Criterion: generated (folded and runtime-parameter) against generic dynamics of the
-//! reference model, per call, for mass matrix, forward dynamics and reaction loads.
+//! reference model, per call, for mass matrix, forward dynamics, reaction loads and the
+//! derivatives of the forward dynamics.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use stance::bench::inputs;
@@ -30,6 +31,26 @@ fn bench_one<D: Dynamics>(c: &mut Criterion, label: &str, d: &D) {
     c.bench_with_input(BenchmarkId::new("reaction_loads", label), &s, |b, s| {
         b.iter(|| d.reaction_loads(&mut ws, black_box(&s.q), &s.u, &s.qdd, &s.w, &mut loads))
     });
+    // Generated code against the generic dynamics' central differences.
+    let (mut dq, mut du) = (vec![0.0; NQ * NQ], vec![0.0; NQ * NQ]);
+    c.bench_with_input(
+        BenchmarkId::new("forward_dynamics_derivatives", label),
+        &s,
+        |b, s| {
+            b.iter(|| {
+                d.forward_dynamics_derivatives(
+                    &mut ws,
+                    black_box(&s.q),
+                    &s.u,
+                    &s.tau,
+                    &s.w,
+                    &mut out,
+                    &mut dq,
+                    &mut du,
+                )
+            })
+        },
+    );
 }
 
 fn dynamics(c: &mut Criterion) {

@@ -1,5 +1,5 @@
 //! What `stance bench` and the criterion benchmarks measure: the per-call cost of the
-//! dynamics, the cost of whole simulations (ns per right-hand side, steps, time per 200 ms
+//! dynamics and of their derivatives, the cost of whole simulations (ns per right-hand side, steps, time per 200 ms
 //! simulation, simulations per second on one and on all threads), and the fixed inputs
 //! and plausible heel strike ([`bench_case`]) that they and the tests share.
 
@@ -165,6 +165,27 @@ pub fn measure<D: Dynamics>(d: &D, seconds: f64) -> [f64; 3] {
         )
     });
     [mass, fd, rl]
+}
+
+/// `forward_dynamics_derivatives` (accelerations and their derivatives with respect to
+/// the coordinates and the speeds) in ns per call, at the state of [`inputs`].
+pub fn measure_derivatives<D: Dynamics>(d: &D, seconds: f64) -> f64 {
+    let s = inputs();
+    let mut ws = d.workspace();
+    let mut qdd = vec![0.0; NQ];
+    let (mut dq, mut du) = (vec![0.0; NQ * NQ], vec![0.0; NQ * NQ]);
+    time_per_call(seconds, || {
+        d.forward_dynamics_derivatives(
+            &mut ws,
+            black_box(&s.q),
+            &s.u,
+            &s.tau,
+            &s.w,
+            &mut qdd,
+            &mut dq,
+            black_box(&mut du),
+        )
+    })
 }
 
 /// What [`simulation_cost`] measured.

@@ -1,9 +1,12 @@
 //! `stance bench`: per-call cost of generated (folded, runtime-parameter) and generic
-//! dynamics of the reference model, measured in one run, with ratios; then the cost of
+//! dynamics of the reference model and of their derivatives, measured in one run, with
+//! ratios; then the cost of
 //! whole simulations: the bundled sidestep at the default method and tolerances, then the
 //! bench's own heel strike ([`crate::bench::bench_case`]) with both methods.
 
-use crate::bench::{bench_config, measure, simulation_cost, BenchCase, RHS_STATE_TIME};
+use crate::bench::{
+    bench_config, measure, measure_derivatives, simulation_cost, BenchCase, RHS_STATE_TIME,
+};
 use crate::{bundled, simulation};
 use stance_generated::mclean2003::{Folded, Param};
 use stance_model::Model;
@@ -47,6 +50,29 @@ pub fn run(seconds: f64) -> Result<(), String> {
             param_t[k] / folded_t[k]
         );
     }
+    // The derivatives: generated code against the generic dynamics' central differences
+    // (4 NQ + 1 forward-dynamics calls), and each against its own forward dynamics.
+    let derivatives = [
+        measure_derivatives(&Folded, seconds),
+        measure_derivatives(&param, seconds),
+        measure_derivatives(&generic, seconds),
+    ];
+    println!(
+        "{:<18} {:>14.1} {:>14.1} {:>14.1} {:>15.1}x {:>15.2}x",
+        "derivatives",
+        derivatives[0],
+        derivatives[1],
+        derivatives[2],
+        derivatives[2] / derivatives[0],
+        derivatives[1] / derivatives[0]
+    );
+    println!(
+        "  (forward_dynamics_derivatives: qdd, d qdd/dq and d qdd/du; generic: central differences)\n  \
+         derivatives / forward_dynamics: folded {:.1}x, param {:.1}x, generic {:.1}x",
+        derivatives[0] / folded_t[1],
+        derivatives[1] / param_t[1],
+        derivatives[2] / generic_t[1]
+    );
     println!("\noperation counts of the generated functions:");
     for r in report {
         println!("  {:?}::{}: {}", r.variant, r.name, r.ops);
