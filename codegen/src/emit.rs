@@ -812,44 +812,110 @@ fn trig_table(model: &Model) -> TokenStream {
     }
 }
 
-/// `rows_solve`: the LTDL solve of `forward_dynamics_derivatives` on whole rows.
+/// `rows_solve`: the LTDL solve of `forward_dynamics_derivatives` on all its columns.
+///
+/// The columns are solved in groups of 4 (then 2, then 1): a group's entries of all NQ
+/// rows are loaded into registers, the solve runs on them as straight-line code over the
+/// tree's pairs (the same operations for every lane, which the compiler turns into vector
+/// instructions), and they are stored back: about 3 instructions per pair and group, where
+/// a row at a time loads and stores every entry for every pair.
 fn rows_helpers(model: &Model) -> TokenStream {
+    let n = model.nq();
     let pairs = ltdl_pairs(&model.dof_parents());
     let nnz = pairs.len();
     let pair_tokens = pairs.iter().map(|&(k, i)| quote!((#k, #i)));
     let doc = format!(
         " Solves L^T D L X = B in place for the 2 NQ columns of `a` and `b` (n x n row-major each), from the factors of [`LTDL_PAIRS`] and the scaling `d` (D^-1, or -D^-1 to solve for -X). Operation count: {} mul, {} add/sub.",
-        2 * nnz * 2 * model.nq() + model.nq() * 2 * model.nq(),
-        2 * nnz * 2 * model.nq()
+        2 * nnz * 2 * n + n * 2 * n,
+        2 * nnz * 2 * n
     );
+    let mut groups = vec![];
+    let mut c0 = 0;
+    for w in [4usize, 2, 1] {
+        while n - c0 >= w {
+            groups.push(quote!((#c0, #w)));
+            c0 += w;
+        }
+    }
+    let ngroups = groups.len();
+    // L^T back-substitution, tips to root (row k is final when its pairs are used), the
+    // scaling, then L forward substitution, root to tips.
+    let back = pairs
+        .iter()
+        .enumerate()
+        .rev()
+        .map(|(p, &(k, i))| quote!(lanes_sub(&mut x, #i, #k, l[#p]);));
+    let forward = pairs
+        .iter()
+        .enumerate()
+        .map(|(p, &(k, i))| quote!(lanes_sub(&mut x, #k, #i, l[#p]);));
     quote! {
         /// (k, i): the entries L[k][i] of the LTDL factors of the mass matrix that the tree
         /// makes nonzero (i an ancestor of k), by k ascending.
         pub const LTDL_PAIRS: [(usize, usize); #nnz] = [#(#pair_tokens),*];
+        /// (first column, width) of the column groups of [`rows_solve`].
+        const LANE_GROUPS: [(usize, usize); #ngroups] = [#(#groups),*];
         #[doc = #doc]
+        #[doc = ""]
+        #[doc = " With AVX2 where the processor has it (4 lanes instead of SSE2's 2): the same operations without fused multiply-adds, so the same results bit for bit."]
         #[inline(never)]
+        #[allow(unused_variables)]
         fn rows_solve(a: &mut [f64; NQ * NQ], b: &mut [f64; NQ * NQ], l: &[f64; #nnz], d: &[f64; NQ]) {
-            // Row `to` less `x` times row `from`, in both matrices.
-            fn sub(a: &mut [f64; NQ * NQ], b: &mut [f64; NQ * NQ], to: usize, from: usize, x: f64) {
-                let (to, from) = (to * NQ, from * NQ);
-                for c in 0..NQ {
-                    a[to + c] -= x * a[from + c];
-                    b[to + c] -= x * b[from + c];
+            #[cfg(target_arch = "x86_64")]
+            let avx2 = std::arch::is_x86_feature_detected!("avx2");
+            #[cfg(not(target_arch = "x86_64"))]
+            let avx2 = false;
+            for m in [a, b] {
+                for &(c0, w) in &LANE_GROUPS {
+                    match w {
+                        4 => lanes_dispatch::<4>(m, c0, l, d, avx2),
+                        2 => lanes_dispatch::<2>(m, c0, l, d, avx2),
+                        _ => lanes_dispatch::<1>(m, c0, l, d, avx2),
+                    }
                 }
             }
-            // L^T back-substitution, tips to root: row k is final when its pairs are used.
-            for (&(k, i), &x) in LTDL_PAIRS.iter().zip(l).rev() {
-                sub(a, b, i, k, x);
+        }
+        #[inline(always)]
+        #[allow(unused_variables)]
+        fn lanes_dispatch<const W: usize>(m: &mut [f64; NQ * NQ], c0: usize, l: &[f64; #nnz], d: &[f64; NQ], avx2: bool) {
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                // SAFETY: the processor has AVX2 (`rows_solve` checked).
+                return unsafe { lanes_avx2::<W>(m, c0, l, d) };
             }
-            for (k, &d) in d.iter().enumerate() {
-                for c in 0..NQ {
-                    a[k * NQ + c] *= d;
-                    b[k * NQ + c] *= d;
+            let _ = avx2;
+            lanes::<W>(m, c0, l, d)
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        #[allow(unused_variables)]
+        unsafe fn lanes_avx2<const W: usize>(m: &mut [f64; NQ * NQ], c0: usize, l: &[f64; #nnz], d: &[f64; NQ]) {
+            lanes::<W>(m, c0, l, d)
+        }
+        /// Columns `c0..c0 + W` of `m`, solved in registers.
+        #[inline(always)]
+        #[allow(unused_variables)]
+        fn lanes<const W: usize>(m: &mut [f64; NQ * NQ], c0: usize, l: &[f64; #nnz], d: &[f64; NQ]) {
+            let mut x: [[f64; W]; NQ] =
+                std::array::from_fn(|i| m[i * NQ + c0..i * NQ + c0 + W].try_into().unwrap());
+            #(#back)*
+            for (row, &d) in x.iter_mut().zip(d) {
+                for v in row {
+                    *v *= d;
                 }
             }
-            // L forward substitution, root to tips.
-            for (&(k, i), &x) in LTDL_PAIRS.iter().zip(l) {
-                sub(a, b, k, i, x);
+            #(#forward)*
+            for (i, row) in x.iter().enumerate() {
+                m[i * NQ + c0..i * NQ + c0 + W].copy_from_slice(row);
+            }
+        }
+        /// Lanes of row `to` less `f` times those of row `from`.
+        #[inline(always)]
+        #[allow(dead_code)]
+        fn lanes_sub<const W: usize>(x: &mut [[f64; W]; NQ], to: usize, from: usize, f: f64) {
+            let src = x[from];
+            for (v, s) in x[to].iter_mut().zip(src) {
+                *v -= f * s;
             }
         }
     }
@@ -982,6 +1048,7 @@ fn header(model: &Model, report: &[FunctionReport]) -> String {
     for r in report {
         h.push_str(&format!("//   {:?}::{}: {}\n", r.variant, r.name, r.ops));
     }
+    h.push_str("//   (forward_dynamics_derivatives: its count includes the dense solve of rows_solve, which runs as vector instructions)\n");
     h.push('\n');
     h
 }

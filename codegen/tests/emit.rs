@@ -171,6 +171,9 @@ fn no_temporary_is_unused_or_computed_twice() {
             .split("Operation count: ")
             .nth(1)
             .expect("a count")
+            .split('.')
+            .next()
+            .unwrap()
             .split(", ")
             .map(|term| term.split(' ').next().unwrap().parse::<usize>().unwrap())
             .sum();
