@@ -332,6 +332,7 @@ mod model_tests {
             direct.extend(tangent(&fd, Input::U(j)));
         }
         let direct = count(&schedule(&direct));
+        assert!(through_id.total() < direct.total());
         // The counts that the doc of `System` quotes.
         assert_eq!((through_id.total(), direct.total()), (25_071, 44_394));
     }

@@ -20,6 +20,7 @@ fn calls_do_not_allocate() {
     let wrenches = vec![2.0; 6 * s];
     let (mut m, mut out, mut loads) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; 6 * s]);
     let (mut poses, mut pos, mut vel) = (vec![0.0; 12 * s], vec![0.0; 3 * c], vec![0.0; 3 * c]);
+    let (mut dq, mut du) = (vec![0.0; n * n], vec![0.0; n * n]);
     let count = allocations_during(|| {
         dynamics.mass_matrix(&mut ws, &q, &mut m);
         dynamics.bias(&mut ws, &q, &u, &mut out);
@@ -28,9 +29,13 @@ fn calls_do_not_allocate() {
         dynamics.segment_poses(&mut ws, &q, &mut poses);
         dynamics.contact_points(&mut ws, &q, &u, &mut pos, &mut vel);
         let _ = dynamics.energy(&mut ws, &q, &u);
+        // The central differences keep their shifted states in the workspace.
+        dynamics.forward_dynamics_derivatives(
+            &mut ws, &q, &u, &tau, &wrenches, &mut out, &mut dq, &mut du,
+        );
     });
     assert_eq!(count, 0, "the dynamics allocated {count} times");
-    assert!(out.iter().chain(&loads).all(|x| x.is_finite()));
+    assert!(out.iter().chain(&loads).chain(&dq).all(|x| x.is_finite()));
 }
 
 #[test]
