@@ -76,12 +76,13 @@ pub(crate) fn lu_in_place(a: &mut [f64], n: usize, pivots: &mut [usize]) {
         let inv = 1.0 / a[k * n + k];
         let (head, tail) = a.split_at_mut((k + 1) * n);
         let row_k = &head[k * n..];
+        let pivot_row = &row_k[k + 1..n];
         for row in tail.chunks_exact_mut(n) {
             let f = row[k] * inv;
             row[k] = f;
             if f != 0.0 {
-                for c in k + 1..n {
-                    row[c] -= f * row_k[c];
+                for (x, p) in row[k + 1..].iter_mut().zip(pivot_row) {
+                    *x -= f * p;
                 }
             }
         }

@@ -63,7 +63,7 @@ use crate::config::RunConfig;
 use crate::contact::element_friction_coefficient;
 use crate::integrate::rosenbrock::WSolver;
 use crate::kinematics::{link_placement, world_pose};
-use crate::linalg::{lu_in_place, lu_solve};
+use crate::linalg::{dot, lu_in_place, lu_solve};
 use crate::muscle::{
     activation_rate_derivative, contraction_velocity, muscle_length, MuscleConstants,
 };
@@ -110,9 +110,6 @@ pub struct RhsJacobian<'m, D: Dynamics> {
     link_pos: Vec<Vector3<f64>>,
     /// Per chain coordinate: (coordinate, s_k, s_k x (V - V_k)).
     columns: Vec<(usize, Vector6<f64>, Vector6<f64>)>,
-    fd_q: Vec<f64>,
-    fd_u: Vec<f64>,
-    fd_plus: Vec<f64>,
     evaluations: usize,
 }
 
@@ -155,9 +152,6 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
             link_rot: vec![Matrix3::identity(); longest],
             link_pos: vec![Vector3::zeros(); longest],
             columns: Vec::with_capacity(longest),
-            fd_q: vec![0.0; nq],
-            fd_u: vec![0.0; nq],
-            fd_plus: vec![0.0; nq],
             evaluations: 0,
         }
     }
@@ -177,7 +171,16 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
         let (q, rest) = y.split_at(nq);
         let (u, rest) = rest.split_at(nq);
         let (act, lce) = rest.split_at(nm);
-        self.forward_dynamics_derivatives(q, u);
+        self.dynamics.forward_dynamics_derivatives(
+            &mut self.ws,
+            q,
+            u,
+            &self.rhs.tau,
+            &self.rhs.wrenches,
+            &mut self.col,
+            &mut self.dqdd_dq,
+            &mut self.dqdd_du,
+        );
         self.gq.fill(0.0);
         self.gu.fill(0.0);
         for (w, (k, b)) in self.model.wobbling.iter().zip(&cfg.wobbling) {
@@ -206,50 +209,6 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
         }
         for (i, f) in self.free.iter_mut().enumerate() {
             *f = !cfg.locked.contains(&i);
-        }
-    }
-
-    /// d qdd/dq and d qdd/du at fixed tau and wrenches into `juq`, `juu`: central
-    /// differences of the dynamics' forward dynamics (step 1e-6 max(1, |x|)).
-    fn forward_dynamics_derivatives(&mut self, q: &[f64], u: &[f64]) {
-        let nq = self.nq;
-        self.fd_q.copy_from_slice(q);
-        self.fd_u.copy_from_slice(u);
-        for which in 0..2 {
-            for j in 0..nq {
-                let x = if which == 0 { q[j] } else { u[j] };
-                let h = 1e-6 * x.abs().max(1.0);
-                for (sign, out) in [(1.0, 0), (-1.0, 1)] {
-                    if which == 0 {
-                        self.fd_q[j] = x + sign * h;
-                    } else {
-                        self.fd_u[j] = x + sign * h;
-                    }
-                    let dest = if out == 0 {
-                        &mut self.fd_plus
-                    } else {
-                        &mut self.col
-                    };
-                    self.dynamics.forward_dynamics(
-                        &mut self.ws,
-                        &self.fd_q,
-                        &self.fd_u,
-                        &self.rhs.tau,
-                        &self.rhs.wrenches,
-                        dest,
-                    );
-                }
-                self.fd_q[j] = q[j];
-                self.fd_u[j] = u[j];
-                let jac = if which == 0 {
-                    &mut self.dqdd_dq
-                } else {
-                    &mut self.dqdd_du
-                };
-                for r in 0..nq {
-                    jac[r * nq + j] = (self.fd_plus[r] - self.col[r]) / (2.0 * h);
-                }
-            }
         }
     }
 
@@ -677,14 +636,17 @@ impl<'m, D: Dynamics> ExactSolver<'m, D> {
         for (e, d) in self.e.iter_mut().zip(&j.dv_dl) {
             *e = 1.0 / (inv - d);
         }
-        for r in 0..nq {
-            for c in 0..nq {
-                let m = if j.free[r] && j.free[c] {
-                    j.mass[r * nq + c] * inv
+        let all_free = j.free.iter().all(|&f| f);
+        for (r, row) in self.lu.chunks_exact_mut(nq).enumerate() {
+            let span = r * nq..(r + 1) * nq;
+            let (m, gq, gu) = (&j.mass[span.clone()], &j.gq[span.clone()], &j.gu[span]);
+            for (c, x) in row.iter_mut().enumerate() {
+                let mass = if all_free || (j.free[r] && j.free[c]) {
+                    m[c] * inv
                 } else {
                     0.0
                 };
-                self.lu[r * nq + c] = m - h_gamma * j.gq[r * nq + c] - j.gu[r * nq + c];
+                *x = mass - h_gamma * gq[c] - gu[c];
             }
         }
         // - hg (M J_uL) E J_Lq = - hg E F' dv/dL_m r r^T per muscle.
@@ -721,19 +683,24 @@ impl<'m, D: Dynamics> ExactSolver<'m, D> {
         // b = M r_u + hg G_q r_q + sum_i (-r_i F'_i) E_i (r_L + D_La x_a + hg J_Lq r_q)_i,
         // rows of locked coordinates r_u.
         let b = &mut self.work;
+        let all_free = j.free.iter().all(|&f| f);
         for (row, bi) in b.iter_mut().enumerate() {
             if !j.free[row] {
                 *bi = ru[row];
                 continue;
             }
             let m_row = &j.mass[row * nq..(row + 1) * nq];
-            let mut v = 0.0;
-            for (c, (&m, &x)) in m_row.iter().zip(ru.iter()).enumerate() {
-                if j.free[c] {
-                    v += m * x;
-                }
-            }
-            *bi = v + hg * crate::linalg::dot(&j.gq[row * nq..(row + 1) * nq], rq);
+            let mass = if all_free {
+                dot(m_row, ru)
+            } else {
+                m_row
+                    .iter()
+                    .zip(ru.iter())
+                    .zip(&j.free)
+                    .map(|((m, x), &f)| if f { m * x } else { 0.0 })
+                    .sum()
+            };
+            *bi = mass + hg * dot(&j.gq[row * nq..(row + 1) * nq], rq);
         }
         for (i, m) in j.rhs.muscles.iter().enumerate() {
             let r_dot: f64 = m.moment_arms.iter().map(|&(k, arm)| arm * rq[k]).sum();
