@@ -50,22 +50,31 @@ impl Controls {
 /// the same accuracy criterion on that run alone, 2,209 right-hand sides and 0.25 of
 /// the time.
 ///
-/// RosenbrockW is the default (see `#[default]` below): code that re-integrates a run
-/// with [`crate::integrate::dopri5::Integrator`] and expects the simulator's exact trajectory
-/// must set [`Method::DormandPrince`] in its [`RunConfig`].
+/// With the exact Jacobian ([`Method::Rosenbrock`]) the same integrator needs a third of
+/// the steps: the structured Jacobian leaves out the muscle-tendon couplings (SEE
+/// stiffness between L_CE and the joints) and the position derivatives, and dropping
+/// those blocks from an exact Jacobian brings the steps back from 430 to 1,220 on the
+/// bundled sidestep.
+///
+/// [`Method::Rosenbrock`] is the default (see `#[default]` below): code that
+/// re-integrates a run with [`crate::integrate::dopri5::Integrator`] and expects the
+/// simulator's exact trajectory must set [`Method::DormandPrince`] in its [`RunConfig`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Method {
     /// Explicit Dormand-Prince 5(4) ([`crate::integrate::dopri5`]).
     DormandPrince,
     /// Linearly implicit Rosenbrock-W ROS34PW2 ([`crate::integrate::rosenbrock`]) with the
-    /// structured approximate Jacobian of [`crate::jacobian`]. The default: about 2x faster
-    /// than Dormand-Prince at matched accuracy on the bundled sidestep (16.9 vs 35.1 ms
-    /// with the runtime-parameter code in `tests/stiff_methods.rs`; 11-14 ms folded).
-    #[default]
+    /// structured approximate Jacobian of [`crate::jacobian`]. The default until the
+    /// exact Jacobian: about 2x faster than Dormand-Prince at matched accuracy on the
+    /// bundled sidestep.
     RosenbrockW,
     /// ROS34PW2 as a Rosenbrock method: the same integrator with the exact Jacobian of
-    /// the right-hand side ([`crate::rhs_jacobian`]), whose muscle-tendon and
-    /// joint-stiffness couplings the structured one leaves out.
+    /// the right-hand side ([`crate::rhs_jacobian`], on the generated derivatives of the
+    /// dynamics), one per [`crate::rhs_jacobian::EXACT_JACOBIAN_REUSE`] steps. The
+    /// default: more accurate than [`Method::RosenbrockW`] at the same tolerance (see
+    /// [`Method::tolerances`]) with a third of its steps (440 against 1,311 per 200 ms
+    /// over the Monte Carlo's heel strikes).
+    #[default]
     Rosenbrock,
 }
 
@@ -88,6 +97,14 @@ impl Method {
     /// heel strikes (up to 1.3 %): in late stance the lightly loaded foot sticks and
     /// slips, and a velocity error that the tolerance allows becomes a large
     /// friction-force error (b_f = 700 N s/m per element).
+    ///
+    /// Rosenbrock (exact Jacobian): rel 3e-5, abs 3e-7, by issue 12's criterion on the
+    /// Monte Carlo's own 150 perturbed heel strikes of the bundled fit
+    /// (`tests/integrator_accuracy.rs`, Dormand-Prince rel 1e-10 reference; at least 147
+    /// within 0.1 %, all within 0.5 %): 149 and 150 (worst 1.2e-3), 440 steps per run.
+    /// Looser fails: rel 5e-5 143 within 0.1 % (373 steps), 1e-4 137 (317), 2e-4 111 and
+    /// 6 beyond 0.5 % (282). RosenbrockW at its rel 3e-5 gives 144 and 150 (worst
+    /// 3.1e-3) with 1,311 steps on the same heel strikes.
     pub fn tolerances(self) -> Tolerances {
         let (rel, abs) = match self {
             Method::DormandPrince => (1e-6, 1e-8),

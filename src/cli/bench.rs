@@ -1,11 +1,13 @@
 //! `stance bench`: per-call cost of generated (folded, runtime-parameter) and generic
 //! dynamics of the reference model and of their derivatives, measured in one run, with
 //! ratios; then the cost of
-//! whole simulations: the bundled sidestep at the default method and tolerances, then the
-//! bench's own heel strike ([`crate::bench::bench_case`]) with both methods.
+//! whole simulations: the bundled sidestep with every integration method, with their time
+//! relative to RosenbrockW, then the bench's own heel strike ([`crate::bench::bench_case`])
+//! with each.
 
 use crate::bench::{
-    bench_config, measure, measure_derivatives, simulation_cost, BenchCase, RHS_STATE_TIME,
+    bench_config, measure, measure_derivatives, simulation_cost, BenchCase, SimulationCost,
+    RHS_STATE_TIME,
 };
 use crate::{bundled, simulation};
 use stance_generated::mclean2003::{Folded, Param};
@@ -80,8 +82,10 @@ pub fn run(seconds: f64) -> Result<(), String> {
     simulation(&model, seconds)
 }
 
-/// The bundled sidestep (data/sidestep, the default of `stance simulate`) at the default
-/// method and tolerances, then the [`bench_case`] sample with both methods.
+/// The bundled sidestep (data/sidestep, the default of `stance simulate`) with every
+/// method at its own tolerances, and the times relative to RosenbrockW (the structured
+/// Jacobian, the default before the exact one) measured in this run; then the
+/// [`bench_case`] sample with each method.
 fn simulation(model: &Model, seconds: f64) -> Result<(), String> {
     let (_, bundled, bundled_cfg) = simulation::load_inputs(
         &bundled::model(),
@@ -93,16 +97,58 @@ fn simulation(model: &Model, seconds: f64) -> Result<(), String> {
         u: bundled.u,
         cfg: bundled_cfg,
     };
-    simulation_report(model, seconds, "bundled sidestep", &bundled, &bundled.cfg)?;
-    let (hs, dp5) = bench_config(model)?;
-    let mut rosw = dp5.clone();
-    rosw.method = Method::RosenbrockW;
-    rosw.tolerances = rosw.method.tolerances();
-    for cfg in [rosw, dp5] {
-        simulation_report(model, seconds, "bench heel strike", &hs, &cfg)?;
+    let with = |cfg: &RunConfig, method: Method| RunConfig {
+        method,
+        tolerances: method.tolerances(),
+        ..cfg.clone()
+    };
+    let mut times = vec![];
+    for method in METHODS {
+        let cfg = with(&bundled.cfg, method);
+        let c = simulation_report(model, seconds, "bundled sidestep", &bundled, &cfg)?;
+        times.push((method, c.run_ms));
     }
+    let reference = times
+        .iter()
+        .find(|(m, _)| *m == Method::RosenbrockW)
+        .map_or(f64::NAN, |t| t.1);
+    println!(
+        "
+bundled sidestep, time per simulation relative to RosenbrockW (this run):"
+    );
+    for (method, ms) in &times {
+        let default = if *method == Method::default() {
+            " (default)"
+        } else {
+            ""
+        };
+        println!(
+            "  {:<14} {:>9.3} ms  {:>6.2}x faster{default}",
+            format!("{method:?}"),
+            ms,
+            reference / ms
+        );
+    }
+    let (hs, dp5) = bench_config(model)?;
+    for method in [Method::Rosenbrock, Method::RosenbrockW] {
+        simulation_report(
+            model,
+            seconds,
+            "bench heel strike",
+            &hs,
+            &with(&dp5, method),
+        )?;
+    }
+    simulation_report(model, seconds, "bench heel strike", &hs, &dp5)?;
     Ok(())
 }
+
+/// The methods `stance bench` compares, the default first.
+const METHODS: [Method; 3] = [
+    Method::Rosenbrock,
+    Method::RosenbrockW,
+    Method::DormandPrince,
+];
 
 fn simulation_report(
     model: &Model,
@@ -110,7 +156,7 @@ fn simulation_report(
     label: &str,
     hs: &BenchCase,
     cfg: &RunConfig,
-) -> Result<(), String> {
+) -> Result<SimulationCost, String> {
     let c = simulation_cost(model, seconds, hs, cfg)?;
     println!(
         "\nsimulation, {label} ({} ms, outputs every {} ms, generated folded dynamics, \
@@ -142,5 +188,5 @@ fn simulation_report(
         c.threads,
         c.per_second_all / c.per_second_1
     );
-    Ok(())
+    Ok(c)
 }
