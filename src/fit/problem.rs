@@ -1,15 +1,19 @@
 //! The fit's problem: the paper's cost J (Eq. 7) between a simulation of the fitted
 //! parameters and the measured target, and the fit's generic start.
 
+use crate::simulation::failure_kind;
 pub use crate::simulation::scenario::{
     Free, Layout, Scenario, DAMPING_BOUNDS, SOLE_BOUNDS, SOLE_DAMPING_BOUNDS, STIFFNESS_BOUNDS,
     STRENGTH_BOUNDS,
 };
 use crate::trials::{Before, GrfFilter, Target, MEASURED, SAMPLES};
+use serde::Serialize;
 use stance_model::Model;
 use stance_runtime::config::{RunConfig, NODE_TIMES};
-use stance_runtime::simulate::{Simulator, Trajectory};
+use stance_runtime::simulate::{SimulationError, Simulator, Trajectory};
 use stance_runtime::Dynamics;
+use std::collections::BTreeMap;
+use std::sync::Mutex;
 
 /// The simulated values of the measured variables at 1..200 ms, in [`MEASURED`] order;
 /// with `grf_filter` (the target's, [`Target::grf_filter`]) the three GRF components are
@@ -97,6 +101,81 @@ pub fn rms_over_sd(target: &Target, simulated: &[Vec<f64>], j: usize, samples: u
 /// The cost of a failed simulation: larger than any fit, finite so optimizers can rank it.
 pub const FAILED_COST: f64 = 1e12;
 
+/// Why a simulation of the fit gave no cost: its kind, as the Monte Carlo's failure table
+/// names it ([`failure_kind`], or `NonFiniteValues`), and the error.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Failure {
+    pub kind: String,
+    pub reason: String,
+}
+
+impl Failure {
+    fn simulation(e: &SimulationError) -> Failure {
+        Failure {
+            kind: failure_kind(e),
+            reason: e.to_string(),
+        }
+    }
+
+    fn non_finite() -> Failure {
+        Failure {
+            kind: "NonFiniteValues".into(),
+            reason: "the simulation gave values that are not finite".into(),
+        }
+    }
+}
+
+/// Failures of one kind: how many, and the reason of the first (in evaluation order).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FailureCount {
+    pub count: u64,
+    pub first: String,
+}
+
+/// The simulations of a fit counted by outcome: how many ran, how many failed and why.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Failures {
+    pub simulations: u64,
+    pub failed: u64,
+    pub kinds: BTreeMap<String, FailureCount>,
+}
+
+impl Failures {
+    /// Counts one simulation's outcome.
+    pub fn add<T>(&mut self, outcome: &Result<T, Failure>) {
+        self.simulations += 1;
+        if let Err(f) = outcome {
+            self.failed += 1;
+            self.kinds
+                .entry(f.kind.clone())
+                .and_modify(|c| c.count += 1)
+                .or_insert(FailureCount {
+                    count: 1,
+                    first: f.reason.clone(),
+                });
+        }
+    }
+
+    /// One line for the fit's report: "none of the N" or "F of the N ... (kind: count,
+    /// first: reason; ...)".
+    pub fn text(&self) -> String {
+        if self.failed == 0 {
+            return format!("none of the {} simulations failed", self.simulations);
+        }
+        let kinds: Vec<String> = self
+            .kinds
+            .iter()
+            .map(|(k, c)| format!("{k}: {} (first: {})", c.count, c.first))
+            .collect();
+        format!(
+            "{} of the {} simulations failed (cost {FAILED_COST:e}): {}",
+            self.failed,
+            self.simulations,
+            kinds.join("; ")
+        )
+    }
+}
+
 /// The fit's problem: a scenario, the measured target, and the target's mean heel-strike
 /// state from which the fitted simulation starts.
 pub struct Problem<'a, D: Dynamics> {
@@ -105,6 +184,8 @@ pub struct Problem<'a, D: Dynamics> {
     /// Mean heel-strike coordinates and speeds of the trials.
     pub q0: Vec<f64>,
     pub u0: Vec<f64>,
+    /// The outcomes counted by [`Problem::count`] (the fit's optimizer and refinement).
+    failures: Mutex<Failures>,
 }
 
 impl<'a, D: Dynamics> Problem<'a, D> {
@@ -120,7 +201,25 @@ impl<'a, D: Dynamics> Problem<'a, D> {
             target,
             q0,
             u0,
+            failures: Mutex::default(),
         }
+    }
+
+    /// Counts the outcomes of a batch, in batch order (so that the first reason of each
+    /// kind does not depend on the threads).
+    pub fn count<T>(&self, outcomes: &[Result<T, Failure>]) {
+        let mut f = self.failures.lock().unwrap_or_else(|e| e.into_inner());
+        for o in outcomes {
+            f.add(o);
+        }
+    }
+
+    /// The outcomes counted so far.
+    pub fn failures(&self) -> Failures {
+        self.failures
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
     }
 
     /// The problem with the model-parameter families `free` fitted too.
@@ -131,20 +230,27 @@ impl<'a, D: Dynamics> Problem<'a, D> {
 
     /// J of `x`; [`FAILED_COST`] when the simulation fails.
     pub fn cost(&self, sim: &mut Simulator<'_, D>, x: &[f64], out: &mut Trajectory) -> f64 {
+        self.try_cost(sim, x, out).unwrap_or(FAILED_COST)
+    }
+
+    /// J of `x`, or why there is none: the simulation failed or
+    /// gave a J that is not finite.
+    pub fn try_cost(
+        &self,
+        sim: &mut Simulator<'_, D>,
+        x: &[f64],
+        out: &mut Trajectory,
+    ) -> Result<f64, Failure> {
         let s = &self.scenario;
-        match s.simulate(sim, x, &self.q0, &self.u0, out) {
-            Ok(()) => {
-                let j = cost(
-                    self.target,
-                    &simulated_variables(s.model, out, self.target.grf_filter.as_ref()),
-                );
-                if j.is_finite() {
-                    j
-                } else {
-                    FAILED_COST
-                }
-            }
-            Err(_) => FAILED_COST,
+        s.simulate(sim, x, &self.q0, &self.u0, out)
+            .map_err(|e| Failure::simulation(&e))?;
+        let j = cost(
+            self.target,
+            &simulated_variables(s.model, out, self.target.grf_filter.as_ref()),
+        );
+        match j.is_finite() {
+            true => Ok(j),
+            false => Err(Failure::non_finite()),
         }
     }
 
@@ -156,16 +262,26 @@ impl<'a, D: Dynamics> Problem<'a, D> {
         x: &[f64],
         out: &mut Trajectory,
     ) -> Result<Vec<f64>, String> {
+        self.try_residuals(sim, x, out).map_err(|f| f.reason)
+    }
+
+    /// [`Problem::residuals`] with the failure's kind.
+    pub fn try_residuals(
+        &self,
+        sim: &mut Simulator<'_, D>,
+        x: &[f64],
+        out: &mut Trajectory,
+    ) -> Result<Vec<f64>, Failure> {
         let s = &self.scenario;
         s.simulate(sim, x, &self.q0, &self.u0, out)
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| Failure::simulation(&e))?;
         let r = residuals(
             self.target,
             &simulated_variables(s.model, out, self.target.grf_filter.as_ref()),
         );
         match r.iter().all(|v| v.is_finite()) {
             true => Ok(r),
-            false => Err("the simulation gave values that are not finite".into()),
+            false => Err(Failure::non_finite()),
         }
     }
 }

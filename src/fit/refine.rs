@@ -71,12 +71,17 @@ pub struct FitResiduals<'p, 'a, D: Dynamics> {
 impl<D: Dynamics> Residuals for FitResiduals<'_, '_, D> {
     fn residuals(&self, batch: &[Vec<f64>]) -> Vec<Result<Vec<f64>, String>> {
         let p = self.problem;
-        batch
+        let outcomes: Vec<_> = batch
             .par_iter()
             .map_init(
                 || (p.scenario.simulator(), Trajectory::default()),
-                |(sim, traj), x| p.residuals(sim, x, traj),
+                |(sim, traj), x| p.try_residuals(sim, x, traj),
             )
+            .collect();
+        p.count(&outcomes);
+        outcomes
+            .into_iter()
+            .map(|o| o.map_err(|f| f.reason))
             .collect()
     }
 

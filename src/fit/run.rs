@@ -176,21 +176,26 @@ fn same_problem(path: &Path, now: &str) -> Result<(), String> {
     ))
 }
 
-struct SimObjective<'p, 'a, D: Dynamics> {
-    problem: &'p Problem<'a, D>,
+/// The fit's objective ([`Problem::try_cost`], a failed simulation at [`FAILED_COST`]): one
+/// simulator per rayon thread; every outcome is counted in the problem ([`Problem::count`]).
+pub struct FitObjective<'p, 'a, D: Dynamics> {
+    pub problem: &'p Problem<'a, D>,
 }
 
-impl<D: Dynamics> Objective for SimObjective<'_, '_, D> {
+impl<D: Dynamics> Objective for FitObjective<'_, '_, D> {
     fn evaluate(&self, batch: &[Vec<f64>], out: &mut [f64]) {
         let p = self.problem;
-        let values: Vec<f64> = batch
+        let outcomes: Vec<_> = batch
             .par_iter()
             .map_init(
                 || (p.scenario.simulator(), Trajectory::default()),
-                |(sim, traj), x| p.cost(sim, x, traj),
+                |(sim, traj), x| p.try_cost(sim, x, traj),
             )
             .collect();
-        out.copy_from_slice(&values);
+        p.count(&outcomes);
+        for (o, r) in out.iter_mut().zip(outcomes) {
+            *o = r.unwrap_or(FAILED_COST);
+        }
     }
 }
 
@@ -363,7 +368,7 @@ fn fit_with<D: Dynamics>(
         Some(optimizer) => {
             let done_before = optimizer.evaluations();
             monitor.start(opts.max_evaluations, 0, "sims");
-            let objective = SimObjective { problem: &problem };
+            let objective = FitObjective { problem: &problem };
             let outcome = optimizer.run(&objective, Some(&checkpoint), |p| {
                 let rate =
                     (p.evaluations - done_before) as f64 / start.elapsed().as_secs_f64().max(1e-9);
@@ -486,6 +491,7 @@ fn write_results<D: Dynamics>(
         "optimizer": outcome,
         "free": layout.free,
         "refinement": refinement,
+        "failed_simulations_this_run": problem.failures(),
         "parameter_names": layout.names(model),
         "parameters": best_x,
     });
@@ -498,6 +504,10 @@ fn write_results<D: Dynamics>(
         &opts.out.join("controls.yaml"),
         controls_yaml(model, &cfg, best_f, synthetic),
     )?;
+    monitor.note(&format!(
+        "failed simulations (this run): {}",
+        problem.failures().text()
+    ));
     monitor.note(&format!(
         "J = {:.1} ({} the validity limit {limit:.0}) after {} simulations; {:.0} simulations/s; results in {}",
         best_f,

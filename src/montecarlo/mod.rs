@@ -21,10 +21,11 @@ pub use sampler::{Perturbed, Sampler};
 pub use slurm::slurm_script;
 pub use table::{differences, Config, Manifest, SampleOutcome, SampleResult, Shard};
 
+pub use crate::simulation::failure_kind;
 use crate::simulation::study_peaks;
 use crate::simulation::Scenario;
 use rayon::prelude::*;
-use stance_runtime::simulate::{SimulationError, Simulator, Trajectory};
+use stance_runtime::simulate::{Simulator, Trajectory};
 use stance_runtime::Dynamics;
 use std::panic::AssertUnwindSafe;
 
@@ -36,24 +37,6 @@ pub const ABSURD_SPEED: f64 = 1e200;
 /// order): at least 256, and 16 per thread.
 pub fn chunk_size(threads: usize) -> u64 {
     256.max(16 * threads as u64)
-}
-
-/// The name of an enum variant from its `Debug` text (`StepLimit { .. }` -> `StepLimit`).
-fn variant(debug: &str) -> String {
-    debug
-        .split(|c: char| !(c.is_alphanumeric() || c == '_'))
-        .next()
-        .unwrap_or("")
-        .to_string()
-}
-
-/// A short class of a simulation error for the failure table, e.g.
-/// `Integration.StepSizeUnderflow`, `Muscle`, `BadInitialState`.
-pub fn failure_kind(e: &SimulationError) -> String {
-    match e {
-        SimulationError::Integration(i) => format!("Integration.{}", variant(&format!("{i:?}"))),
-        other => variant(&format!("{other:?}")),
-    }
 }
 
 /// One worker's simulator and buffers (one per thread).

@@ -21,6 +21,24 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
+/// The name of an enum variant from its `Debug` text (`StepLimit { .. }` -> `StepLimit`).
+fn variant(debug: &str) -> String {
+    debug
+        .split(|c: char| !(c.is_alphanumeric() || c == '_'))
+        .next()
+        .unwrap_or("")
+        .to_string()
+}
+
+/// A short class of a simulation error, as the Monte Carlo's failure table and the fit's
+/// report count them, e.g. `Integration.StepSizeUnderflow`, `Muscle`, `Implausible`.
+pub fn failure_kind(e: &SimulationError) -> String {
+    match e {
+        SimulationError::Integration(i) => format!("Integration.{}", variant(&format!("{i:?}"))),
+        other => variant(&format!("{other:?}")),
+    }
+}
+
 /// A finished simulation with the outputs derived from it.
 #[derive(Debug, Clone)]
 pub struct Simulation {
