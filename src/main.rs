@@ -49,6 +49,12 @@ enum Command {
     },
     /// Simulate 200 ms of stance from a heel-strike state under given muscle stimulations;
     /// write OpenSim .mot/.sto, CSV and PNG plots, and print a summary.
+    ///
+    /// A run with a contact point deeper than 100 mm below the floor is not physical: it
+    /// fails, exits non-zero and writes nothing, unless --allow-unphysical (measured: the
+    /// bundled sidestep reaches 21 mm, the Monte Carlo samples of the bundled fit up to 51 mm,
+    /// fits of measured running 54-100 mm). The same limit holds in fit, validate, study and
+    /// montecarlo.
     Simulate {
         /// Model file [default: the bundled model/mclean2003.yaml].
         model: Option<PathBuf>,
@@ -63,6 +69,11 @@ enum Command {
         /// Output folder, created if missing [default: results/simulate].
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Keep a run whose contact points go deeper than 100 mm below the floor (the
+        /// physical limit: deeper, the run fails and nothing is written); only the hard
+        /// limit of 500 mm remains. For studies of extreme cases.
+        #[arg(long)]
+        allow_unphysical: bool,
     },
     /// Scale a model to a new subject's body mass and height (law: model/src/scale.rs).
     Scale {
@@ -152,6 +163,11 @@ enum Command {
         /// stiffness factor 0.25-4 and damping factor 0.05-4). Default: the paper's parameters only.
         #[arg(long, value_name = "FAMILIES", default_value = "")]
         free: String,
+        /// Count a simulation with a contact point deeper than 100 mm below the floor as a
+        /// result, not as a failed simulation (the cost's penalty); only the hard limit of
+        /// 500 mm remains. Recorded in fit.json.
+        #[arg(long)]
+        allow_unphysical: bool,
     },
     /// Validate a fit: Table 3, knee-load peaks, plots like Figs 4, 6 and 7, a Markdown report.
     Validate {
@@ -169,9 +185,17 @@ enum Command {
         /// (zero-lag Butterworth); overrides the data set's speed_filter_hz.
         #[arg(long, value_name = "HZ")]
         speed_filter_hz: Option<f64>,
+        /// Keep simulations with a contact point deeper than 100 mm below the floor (else
+        /// the fitted one fails the validation and a prediction is listed as failed); only
+        /// the hard limit of 500 mm remains. Give it for a fit made with it.
+        #[arg(long)]
+        allow_unphysical: bool,
     },
     /// Many subjects with one setting: scale, fit and validate each, then one table
     /// (study.md, study.csv); resumable like the fit (see data/hamner2013/study.yaml).
+    ///
+    /// The fit setting's `allow_unphysical: true` is `stance fit --allow-unphysical` (and the
+    /// validation with it) for every subject.
     Study {
         /// The study file: reference model, strength law, fit setting, subjects.
         study: PathBuf,
@@ -249,6 +273,11 @@ enum Command {
         /// (zero-lag Butterworth); overrides the data set's speed_filter_hz.
         #[arg(long, value_name = "HZ")]
         speed_filter_hz: Option<f64>,
+        /// Keep samples with a contact point deeper than 100 mm below the floor (else such a
+        /// sample is a failed sample, kind Unphysical, with its reason); only the hard limit
+        /// of 500 mm remains. Recorded in run.json.
+        #[arg(long)]
+        allow_unphysical: bool,
     },
     /// Join the shard folders of one `stance montecarlo` run into OUT (the file a single run gives) and report.
     Merge {
@@ -286,11 +315,13 @@ fn main() -> ExitCode {
             controls,
             initial,
             out,
+            allow_unphysical,
         } => simulate::run(
             model.as_deref(),
             controls.as_deref(),
             initial.as_deref(),
             out.as_deref(),
+            allow_unphysical,
         )
         .map_err(String::from),
         Command::Scale {
@@ -331,9 +362,11 @@ fn main() -> ExitCode {
             quiet,
             speed_filter_hz,
             free,
+            allow_unphysical,
         } => stance::simulation::scenario::Free::parse_list(&free).and_then(|free| {
             let opts = fit::FitOptions {
                 free,
+                allow_unphysical,
                 method,
                 refine,
                 refine_evaluations,
@@ -361,12 +394,14 @@ fn main() -> ExitCode {
             model,
             out,
             speed_filter_hz,
+            allow_unphysical,
         } => validate::run(
             &model.unwrap_or_else(bundled::model),
             &dataset.unwrap_or_else(bundled::synthetic_dataset),
             &fit.unwrap_or_else(|| bundled::fit_out().join("fit.json")),
             &out.unwrap_or_else(|| PathBuf::from("results/validate")),
             speed_filter_hz,
+            allow_unphysical,
             &Terminal::new(false),
         )
         .map(|_| ())
@@ -413,6 +448,7 @@ fn main() -> ExitCode {
                         &fit,
                         &out.join("validate"),
                         opts.speed_filter_hz,
+                        opts.allow_unphysical,
                         &terminal,
                     )
                 })
@@ -435,6 +471,7 @@ fn main() -> ExitCode {
             fail_sample,
             chunk,
             speed_filter_hz,
+            allow_unphysical,
         } => {
             use stance::montecarlo::{self as mc, MonteCarloOptions};
             let defaults = MonteCarloOptions::default();
@@ -458,6 +495,7 @@ fn main() -> ExitCode {
                     fail_samples: fail_sample,
                     chunk,
                     speed_filter_hz,
+                    allow_unphysical,
                 };
                 match slurm_script {
                     Some(shards) => mc::slurm_script(&opts, shards, threads.unwrap_or(8))

@@ -53,6 +53,10 @@ pub struct StudyFit {
     pub refine: Option<String>,
     #[serde(default)]
     pub refine_evaluations: Option<u64>,
+    /// As `stance fit --allow-unphysical` (and the validation with it): simulations held to
+    /// the runtime's hard penetration limit only.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub allow_unphysical: bool,
 }
 
 fn cmaes() -> String {
@@ -204,6 +208,7 @@ fn subject(
     fit_opts.resume = opts.resume;
     fit_opts.refine = f.refine.clone();
     fit_opts.refine_evaluations = f.refine_evaluations;
+    fit_opts.allow_unphysical = f.allow_unphysical;
     if let Some(stall) = f.stall {
         fit_opts.stall_evaluations = stall;
     }
@@ -214,6 +219,7 @@ fn subject(
         &fit_json,
         &dir.join("validate"),
         None,
+        f.allow_unphysical,
         monitor,
     )?;
     let summary = report.with_file_name("validation.json");
@@ -260,6 +266,12 @@ fn table_md(study: &StudyFile, rows: &[StudyRow]) -> String {
             study.fit.free.iter().map(|f| f.name()).collect::<Vec<_>>().join(", ")
         }
     );
+    if study.fit.allow_unphysical {
+        s.insert_str(
+            s.len() - 2,
+            " Simulations were held to the hard penetration limit only (allow_unphysical), not to the physical one.",
+        );
+    }
     s.push_str("| subject | trials | J | limit | valid | within 2 SD | anterior drawer (N, ms) | valgus (N m, ms) | internal rotation (N m, ms) |\n|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let v = &r.validation;

@@ -3,7 +3,9 @@
 //! Markdown report in a results folder.
 
 use crate::fit::problem::{rms_over_sd, simulated_variables, Problem};
-use crate::fit::run::{fit_speed_filter_note, fitted_free, fitted_parameters};
+use crate::fit::run::{
+    fit_allow_unphysical_note, fit_speed_filter_note, fitted_free, fitted_parameters,
+};
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
 use crate::plot::{figure, panel, COLORS};
@@ -37,6 +39,8 @@ pub struct Validation {
     pub traj: Trajectory,
     pub cost: f64,
     pub failed_predictions: Vec<String>,
+    /// The simulations were held to the hard penetration limit only (`--allow-unphysical`).
+    pub allow_unphysical: bool,
 }
 
 /// Table 3 and the fitted trajectory of parameters `x`.
@@ -105,6 +109,7 @@ pub fn validate<D: Dynamics>(problem: &Problem<'_, D>, x: &[f64]) -> crate::Resu
         traj,
         cost,
         failed_predictions: failed,
+        allow_unphysical: scenario.allow_unphysical,
     })
 }
 
@@ -220,6 +225,14 @@ pub fn report(
             r,
             "\nPredictions that failed to simulate: {}",
             v.failed_predictions.join("; ")
+        );
+    }
+    if v.allow_unphysical {
+        let _ = writeln!(
+            r,
+            "\nSimulated with --allow-unphysical: held to the hard penetration limit of {:.0} mm only, not to the physical {:.0} mm.",
+            stance_runtime::simulate::MAX_PENETRATION_M * 1e3,
+            crate::simulation::PHYSICAL_PENETRATION_M * 1e3
         );
     }
     let _ = writeln!(r, "\n## Knee loads of the fitted simulation (Fig. 7)\n\nExternal load on tibia, talus and foot at the knee centre, tibia frame.\n\n| load | peak | time |\n|---|---|---|");
@@ -410,6 +423,7 @@ fn summary_json(
         "table3": rows,
         "knee_peaks": peaks,
         "failed_predictions": v.failed_predictions,
+        "allow_unphysical": v.allow_unphysical,
     });
     serde_json::to_string_pretty(&value).expect("JSON values serialise") + "\n"
 }
@@ -442,6 +456,7 @@ pub fn run(
     fit_json: &Path,
     out: &Path,
     speed_filter_hz: Option<f64>,
+    allow_unphysical: bool,
     monitor: &dyn Monitor,
 ) -> crate::Result<PathBuf> {
     let model = crate::load_model(model_path)?;
@@ -460,6 +475,7 @@ pub fn run(
         fit_json,
         out,
         speed_filter_hz,
+        allow_unphysical,
         monitor,
     )?)
 }
@@ -473,6 +489,7 @@ fn validate_with<D: Dynamics>(
     fit_json: &Path,
     out: &Path,
     speed_filter_hz: Option<f64>,
+    allow_unphysical: bool,
     monitor: &dyn Monitor,
 ) -> Result<PathBuf, String> {
     let filter = speed_filter_flag(speed_filter_hz)?;
@@ -483,11 +500,16 @@ fn validate_with<D: Dynamics>(
     if let Some(note) = fit_speed_filter_note(fit_json, ds.speed_filter_hz) {
         monitor.note(&note);
     }
+    if let Some(note) = fit_allow_unphysical_note(fit_json, allow_unphysical) {
+        monitor.note(&note);
+    }
     let mut target = Target::new(trials).map_err(|e| format!("{}: {e}", dataset.display()))?;
     target.leave_out_locked(model, &ds.locked);
     target.grf_filter = ds.grf_filter;
     let free = fitted_free(fit_json)?;
-    let problem = Problem::new(model, dynamics, &target, ds.run_config(model)).free(&free);
+    let problem = Problem::new(model, dynamics, &target, ds.run_config(model))
+        .free(&free)
+        .allow_unphysical(allow_unphysical);
     if x.len() != problem.scenario.layout.len() {
         return Err(format!(
             "the fit has {} parameters, the model needs {}",

@@ -397,6 +397,7 @@ fn a_fit_records_the_keys_and_its_cost_and_validation_use_the_filter() {
         &fit_json,
         &ds.parent().unwrap().join("validate"),
         None,
+        false,
         &stance::monitor::Silent,
     )
     .unwrap();

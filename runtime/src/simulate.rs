@@ -29,17 +29,35 @@ pub enum SimulationError {
     BadInitialState(String),
     /// The model has no root translation along world z to place the foot on the floor.
     NoVerticalCoordinate,
-    /// The motion left the physical range (e.g. a contact point deeper than
-    /// [`MAX_PENETRATION_M`] below the floor): absurd initial state or controls.
+    /// The motion left any range a model of stance can stand for (a contact point deeper
+    /// than the hard limit [`MAX_PENETRATION_M`] below the floor): absurd initial state or
+    /// controls.
     Implausible {
         t: f64,
         what: String,
     },
+    /// A contact point went deeper below the floor than the limit of a physical run
+    /// (`stance::simulation::PHYSICAL_PENETRATION_M`, which the `stance` library applies to
+    /// a finished run unless `--allow-unphysical` is given; the runtime itself checks only
+    /// [`MAX_PENETRATION_M`]).
+    Unphysical {
+        /// The first output sample past the limit, s.
+        t: f64,
+        /// The contact point's name in the model file.
+        point: String,
+        /// How far it is below the floor, m.
+        depth_m: f64,
+        limit_m: f64,
+    },
 }
 
-/// Deepest penetration of a contact point below the floor that a run may reach, m. Body
-/// weight compresses the sole by about 1-2 cm; 10 cm means the model went through the floor.
-pub const MAX_PENETRATION_M: f64 = 0.10;
+/// The hard limit of the runtime: a contact point this far below the floor (m) fails the
+/// run whatever the caller allows. Half a metre puts the knee under the floor (the sole's
+/// contact points are 6-7 cm below the ankle, the shank about 0.4 m long): no reading of
+/// the run as a stance remains. The `stance` library holds runs to a tighter physical limit
+/// on top of it (`stance::simulation::PHYSICAL_PENETRATION_M`, 100 mm, lifted by
+/// `--allow-unphysical`).
+pub const MAX_PENETRATION_M: f64 = 0.50;
 
 impl fmt::Display for SimulationError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -48,6 +66,7 @@ impl fmt::Display for SimulationError {
             SimulationError::Muscle { muscle, error } => write!(f, "muscle '{muscle}': {error}"),
             SimulationError::BadInitialState(why) => write!(f, "bad initial state: {why}"),
             SimulationError::Implausible { t, what } => write!(f, "the simulation left the physical range at t = {t:.4} s: {what} (check the initial state and controls)"),
+            SimulationError::Unphysical { t, point, depth_m, limit_m } => write!(f, "the run is not physical: at t = {t:.4} s contact point '{point}' is {:.1} mm below the floor, deeper than the limit of {:.0} mm (check the heel-strike speeds and the controls, or give --allow-unphysical to keep only the hard limit of {:.0} mm)", depth_m * 1e3, limit_m * 1e3, MAX_PENETRATION_M * 1e3),
             SimulationError::NoVerticalCoordinate => write!(f, "the model has no prismatic root coordinate along world z to place the foot on the floor"),
         }
     }
@@ -354,18 +373,23 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
             out.knee
                 .extend_from_slice(&knee_load(model, f, &self.loads));
         }
-        let lowest = self
-            .rhs
-            .pos
-            .chunks(3)
-            .map(|p| p[2])
-            .fold(f64::INFINITY, f64::min);
+        let (point, lowest) =
+            self.rhs
+                .pos
+                .chunks(3)
+                .enumerate()
+                .fold(
+                    (0, f64::INFINITY),
+                    |b, (i, p)| if p[2] < b.1 { (i, p[2]) } else { b },
+                );
         if lowest < -MAX_PENETRATION_M {
             return Err(SimulationError::Implausible {
                 t,
                 what: format!(
-                    "a contact point is {:.3} m below the floor (limit {MAX_PENETRATION_M} m)",
-                    -lowest
+                    "contact point '{}' is {:.1} mm below the floor, past the hard limit of {:.0} mm: the model went through the floor",
+                    model.contact_points[point].name,
+                    -lowest * 1e3,
+                    MAX_PENETRATION_M * 1e3
                 ),
             });
         }

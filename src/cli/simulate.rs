@@ -10,6 +10,7 @@ pub fn run(
     controls: Option<&Path>,
     initial: Option<&Path>,
     out: Option<&Path>,
+    allow_unphysical: bool,
 ) -> crate::Result<()> {
     let model_path = model_path.map_or_else(bundled::model, Path::to_path_buf);
     let controls = controls.map_or_else(bundled::sidestep_controls, Path::to_path_buf);
@@ -20,16 +21,22 @@ pub fn run(
     if let Some(note) = engine.note() {
         println!("note: {note}; simulating with the generic (Featherstone) dynamics");
     }
-    let o = simulation::simulate_with(&engine, &model, &heel, &cfg, engine.kind()).map_err(|e| {
-        crate::Error::Simulation {
+    let o = simulation::simulate_with(
+        &engine,
+        &model,
+        &heel,
+        &cfg,
+        engine.kind(),
+        allow_unphysical,
+    )
+    .map_err(|e| crate::Error::Simulation {
         context: format!(
             "simulation of model '{}' from {} with {} failed (nothing was written; try other initial speeds or controls)",
             model.name,
             initial.display(),
             controls.display()
         ),
-            source: e,
-        }
+        source: e,
     })?;
     let source = output::Source {
         model_file: &model_path,

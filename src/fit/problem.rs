@@ -205,6 +205,13 @@ impl<'a, D: Dynamics> Problem<'a, D> {
         }
     }
 
+    /// The problem with its simulations held to the runtime's hard penetration limit only
+    /// (`--allow-unphysical`), not to [`crate::simulation::PHYSICAL_PENETRATION_M`].
+    pub fn allow_unphysical(mut self, allow: bool) -> Self {
+        self.scenario.allow_unphysical = allow;
+        self
+    }
+
     /// Counts the outcomes of a batch, in batch order (so that the first reason of each
     /// kind does not depend on the threads).
     pub fn count<T>(&self, outcomes: &[Result<T, Failure>]) {
@@ -233,7 +240,7 @@ impl<'a, D: Dynamics> Problem<'a, D> {
         self.try_cost(sim, x, out).unwrap_or(FAILED_COST)
     }
 
-    /// J of `x`, or why there is none: the simulation failed or
+    /// J of `x`, or why there is none: the simulation failed (an unphysical run too) or
     /// gave a J that is not finite.
     pub fn try_cost(
         &self,

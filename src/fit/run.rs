@@ -54,6 +54,10 @@ pub struct FitOptions {
     /// `--refine-evaluations`: the refinement's own share of `max_evaluations` (None:
     /// [`refine::DEFAULT_REFINE_EVALUATIONS`]).
     pub refine_evaluations: Option<u64>,
+    /// `--allow-unphysical`: simulations are held to the runtime's hard penetration limit
+    /// only, not to [`crate::simulation::PHYSICAL_PENETRATION_M`] (past which a simulation
+    /// fails, at [`FAILED_COST`]).
+    pub allow_unphysical: bool,
 }
 
 impl FitOptions {
@@ -76,6 +80,7 @@ impl FitOptions {
             free: Vec::new(),
             refine: None,
             refine_evaluations: None,
+            allow_unphysical: false,
         }
     }
 }
@@ -127,6 +132,9 @@ fn problem_description(opts: &FitOptions, dataset: &DatasetFile) -> String {
     }
     if !opts.free.is_empty() {
         v["free"] = json!(opts.free);
+    }
+    if opts.allow_unphysical {
+        v["allow_unphysical"] = json!(true);
     }
     serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
 }
@@ -261,8 +269,9 @@ fn fit_with<D: Dynamics>(
     let mut target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     target.leave_out_locked(model, &dataset.locked);
     target.grf_filter = dataset.grf_filter;
-    let problem =
-        Problem::new(model, dynamics, &target, dataset.run_config(model)).free(&opts.free);
+    let problem = Problem::new(model, dynamics, &target, dataset.run_config(model))
+        .free(&opts.free)
+        .allow_unphysical(opts.allow_unphysical);
     let layout = problem.scenario.layout.clone();
     let (lower, upper) = layout.bounds();
     std::fs::create_dir_all(&opts.out)
@@ -361,6 +370,7 @@ fn fit_with<D: Dynamics>(
     for n in &dataset.import_notes {
         monitor.note(&format!("  import: {n}"));
     }
+    monitor.note(&format!("  {}", penetration_text(opts.allow_unphysical)));
     let start = Instant::now();
     let mut new_evaluations = 0;
     let outcome = match optimizer.as_mut() {
@@ -491,6 +501,7 @@ fn write_results<D: Dynamics>(
         "optimizer": outcome,
         "free": layout.free,
         "refinement": refinement,
+        "allow_unphysical": opts.allow_unphysical,
         "failed_simulations_this_run": problem.failures(),
         "parameter_names": layout.names(model),
         "parameters": best_x,
@@ -517,6 +528,24 @@ fn write_results<D: Dynamics>(
         opts.out.display()
     ));
     Ok(fit_path)
+}
+
+/// The penetration rule of a run, for its notes.
+pub fn penetration_text(allow_unphysical: bool) -> String {
+    use crate::simulation::PHYSICAL_PENETRATION_M;
+    use stance_runtime::simulate::MAX_PENETRATION_M;
+    match allow_unphysical {
+        false => format!(
+            "penetration limit: {:.0} mm (a simulation with a contact point deeper below the floor fails; --allow-unphysical keeps only the hard {:.0} mm)",
+            PHYSICAL_PENETRATION_M * 1e3,
+            MAX_PENETRATION_M * 1e3
+        ),
+        true => format!(
+            "penetration limit: --allow-unphysical, only the hard {:.0} mm (not the physical {:.0} mm)",
+            MAX_PENETRATION_M * 1e3,
+            PHYSICAL_PENETRATION_M * 1e3
+        ),
+    }
 }
 
 /// Why a fit none of whose simulations succeeded failed: the best point simulated once more.
@@ -602,6 +631,31 @@ fn parameters_text(fit: &Path) -> Result<Vec<f64>, String> {
                 .ok_or_else(|| format!("{}: a parameter is not a number", fit.display()))
         })
         .collect()
+}
+
+/// A note when the fit was made under another penetration rule than `allow_unphysical` (a
+/// fit.json without the key was made under the physical limit).
+pub fn fit_allow_unphysical_note(fit: &Path, allow_unphysical: bool) -> Option<String> {
+    let text = std::fs::read_to_string(fit).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let theirs = v
+        .get("allow_unphysical")
+        .and_then(|x| x.as_bool())
+        .unwrap_or(false);
+    (theirs != allow_unphysical).then(|| {
+        format!(
+            "note: {} was fitted {}, these simulations {}",
+            fit.display(),
+            match theirs {
+                true => "with --allow-unphysical",
+                false => "under the physical penetration limit",
+            },
+            match allow_unphysical {
+                true => "allow unphysical runs (--allow-unphysical)",
+                false => "are held to the physical limit (give --allow-unphysical as the fit did)",
+            }
+        )
+    })
 }
 
 /// A note when the fit's initial speeds were filtered otherwise than `used` (a fit.json

@@ -237,6 +237,14 @@ pub fn summary_md(s: &Summary, timing: Option<Timing>, figure_written: bool) -> 
     ] {
         let _ = writeln!(r, "| {k} | {v} |");
     }
+    if c.allow_unphysical {
+        let _ = writeln!(
+            r,
+            "| penetration limit | only the hard {:.0} mm (--allow-unphysical), not the physical {:.0} mm |",
+            stance_runtime::simulate::MAX_PENETRATION_M * 1e3,
+            crate::simulation::PHYSICAL_PENETRATION_M * 1e3
+        );
+    }
     if !c.fail_samples.is_empty() {
         let _ = writeln!(
             r,

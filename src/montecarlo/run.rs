@@ -7,7 +7,10 @@
 
 use crate::bundled;
 use crate::fit::problem::Problem;
-use crate::fit::run::{fit_speed_filter_note, fitted_free, fitted_parameters};
+use crate::fit::run::{
+    fit_allow_unphysical_note, fit_speed_filter_note, fitted_free, fitted_parameters,
+    penetration_text,
+};
 use crate::hash::hash_f64;
 use crate::io::write_atomic;
 use crate::monitor::Monitor;
@@ -49,6 +52,9 @@ pub struct MonteCarloOptions {
     pub chunk: Option<u64>,
     /// `--speed-filter-hz`: overrides the data set's `speed_filter_hz`.
     pub speed_filter_hz: Option<f64>,
+    /// `--allow-unphysical`: samples are held to the runtime's hard penetration limit only,
+    /// not to [`crate::simulation::PHYSICAL_PENETRATION_M`] (past which a sample fails).
+    pub allow_unphysical: bool,
 }
 
 impl Default for MonteCarloOptions {
@@ -67,6 +73,7 @@ impl Default for MonteCarloOptions {
             fail_samples: vec![],
             chunk: None,
             speed_filter_hz: None,
+            allow_unphysical: false,
         }
     }
 }
@@ -150,7 +157,9 @@ fn run_with<D: Dynamics>(
     }
     let target = Target::new(trials).map_err(|e| format!("{}: {e}", opts.dataset.display()))?;
     let free = fitted_free(&opts.fit)?;
-    let problem = Problem::new(model, dynamics, &target, dataset.run_config(model)).free(&free);
+    let problem = Problem::new(model, dynamics, &target, dataset.run_config(model))
+        .free(&free)
+        .allow_unphysical(opts.allow_unphysical);
     let scenario = &problem.scenario;
     if x.len() != scenario.layout.len() {
         return Err(format!(
@@ -178,6 +187,7 @@ fn run_with<D: Dynamics>(
             parameters_fnv1a64: hash_f64(x),
             state_fnv1a64: state_hash(&sampler),
             fail_samples: fail_samples.clone(),
+            allow_unphysical: opts.allow_unphysical,
         },
         data: if dataset.synthetic {
             "SYNTHETIC"
@@ -199,6 +209,7 @@ fn run_with<D: Dynamics>(
     let notes = [
         fit_dataset_note(&opts.fit, &opts.dataset),
         fit_speed_filter_note(&opts.fit, dataset.speed_filter_hz),
+        fit_allow_unphysical_note(&opts.fit, opts.allow_unphysical),
     ];
     for note in notes.iter().flatten() {
         monitor.note(note);
@@ -264,6 +275,7 @@ fn run_with<D: Dynamics>(
         threads,
         out.display()
     ));
+    monitor.note(&format!("  {}", penetration_text(opts.allow_unphysical)));
     if done > 0 {
         monitor.note(&format!(
             "resuming after {done} samples already in {}",

@@ -53,6 +53,9 @@ fn script_text(opts: &MonteCarloOptions, shards: u64, cpus: usize) -> Result<Str
     let out = a(&opts.out);
     let per = opts.n.div_ceil(shards);
     let mut extra = String::new();
+    if opts.allow_unphysical {
+        extra.push_str(" --allow-unphysical");
+    }
     if let Some(hz) = opts.speed_filter_hz {
         extra.push_str(&format!(" --speed-filter-hz {hz}"));
     }

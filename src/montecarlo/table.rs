@@ -99,6 +99,10 @@ pub struct Config {
     /// Test hook: samples whose initial speeds are made absurd so that they fail.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub fail_samples: Vec<u64>,
+    /// `--allow-unphysical` was given: samples were held to the runtime's hard penetration
+    /// limit only, not to the physical one (a run.json without the key: not given).
+    #[serde(default)]
+    pub allow_unphysical: bool,
 }
 
 /// A perturbed variable as `run.json` lists it (units of files: deg, deg/s, m/s).
@@ -215,6 +219,11 @@ pub fn differences(a: &Config, b: &Config, ignore_shard: bool) -> Vec<String> {
         "fail_samples",
         format!("{:?}", a.fail_samples),
         format!("{:?}", b.fail_samples),
+    );
+    cmp(
+        "allow_unphysical",
+        a.allow_unphysical.to_string(),
+        b.allow_unphysical.to_string(),
     );
     d
 }

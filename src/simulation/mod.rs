@@ -21,6 +21,64 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
+/// The deepest a contact point may go below the floor in a run that stance accepts as
+/// physical, m; deeper, the run fails ([`SimulationError::Unphysical`]) in every command
+/// (`simulate`; the fit's cost, where it is a failed simulation; `validate`, `study`,
+/// `montecarlo`, where it is a failed sample; `synth`), unless `--allow-unphysical` leaves
+/// only the runtime's hard limit
+/// ([`MAX_PENETRATION_M`](stance_runtime::simulate::MAX_PENETRATION_M), 500 mm).
+///
+/// Why 100 mm, measured with `examples/penetration.rs`: the bundled sidestep reaches 21 mm;
+/// the bundled pipeline's fit 29.5 mm from the mean heel strike and 38.7 mm from the trials'
+/// own; its Monte Carlo samples 33 mm at the median and 50.9 mm at most (3,000 samples).
+/// Fits of measured running (Hamner & Delp 2013, 5 m/s) press the toe deeper as it pushes
+/// off: 54-62 mm with the reference sole, 69-100 mm with the sole softened by `--free sole`,
+/// and up to the limit in their Monte Carlo samples. Those fits were made under 100 mm (the
+/// runtime's limit before it became the hard 500 mm) and press against it, so a lower limit
+/// would fail valid work, and no limit leaves a margin above them. Depth alone does not mark
+/// an absurd heel strike either: 100 m/s forward reaches 46.4 mm, inside the bundled Monte
+/// Carlo's range.
+pub const PHYSICAL_PENETRATION_M: f64 = 0.10;
+
+/// Fails a finished run (`traj`) whose contact points went deeper below the floor than
+/// [`PHYSICAL_PENETRATION_M`], at its first output sample past it; with `allow_unphysical`
+/// every run passes (the runtime has checked its hard limit). Positions come from
+/// `dynamics` at each stored sample, as the runtime computes them.
+pub fn check_penetration<D: Dynamics>(
+    model: &Model,
+    dynamics: &D,
+    traj: &Trajectory,
+    allow_unphysical: bool,
+) -> Result<(), SimulationError> {
+    let (nq, nc) = (model.nq(), model.contact_points.len());
+    if allow_unphysical || nc == 0 {
+        return Ok(());
+    }
+    let mut ws = dynamics.workspace();
+    let (mut pos, mut vel) = (vec![0.0; 3 * nc], vec![0.0; 3 * nc]);
+    for k in 0..traj.len() {
+        let q = &traj.q[nq * k..nq * (k + 1)];
+        let u = &traj.u[nq * k..nq * (k + 1)];
+        dynamics.contact_points(&mut ws, q, u, &mut pos, &mut vel);
+        let (point, lowest) = pos
+            .chunks(3)
+            .enumerate()
+            .fold(
+                (0, f64::INFINITY),
+                |b, (i, p)| if p[2] < b.1 { (i, p[2]) } else { b },
+            );
+        if lowest < -PHYSICAL_PENETRATION_M {
+            return Err(SimulationError::Unphysical {
+                t: traj.time[k],
+                point: model.contact_points[point].name.clone(),
+                depth_m: -lowest,
+                limit_m: PHYSICAL_PENETRATION_M,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The name of an enum variant from its `Debug` text (`StepLimit { .. }` -> `StepLimit`).
 fn variant(debug: &str) -> String {
     debug
@@ -31,7 +89,7 @@ fn variant(debug: &str) -> String {
 }
 
 /// A short class of a simulation error, as the Monte Carlo's failure table and the fit's
-/// report count them, e.g. `Integration.StepSizeUnderflow`, `Muscle`, `Implausible`.
+/// report count them, e.g. `Integration.StepSizeUnderflow`, `Muscle`, `Unphysical`.
 pub fn failure_kind(e: &SimulationError) -> String {
     match e {
         SimulationError::Integration(i) => format!("Integration.{}", variant(&format!("{i:?}"))),
@@ -53,6 +111,8 @@ pub struct Simulation {
     pub engine: EngineKind,
     /// Wall-clock time of the integration, s.
     pub seconds: f64,
+    /// Run under `--allow-unphysical`: held to the runtime's hard limit only.
+    pub allow_unphysical: bool,
 }
 
 impl Simulation {
@@ -61,19 +121,22 @@ impl Simulation {
     }
 }
 
-/// Simulates with any dynamics and derives centre of pressure and penetration.
+/// Simulates with any dynamics, holds the run to [`PHYSICAL_PENETRATION_M`] (unless
+/// `allow_unphysical`: [`check_penetration`]) and derives centre of pressure and penetration.
 pub fn simulate_with<D: Dynamics>(
     dynamics: &D,
     model: &Model,
     heel: &HeelStrike,
     cfg: &RunConfig,
     engine: EngineKind,
+    allow_unphysical: bool,
 ) -> Result<Simulation, SimulationError> {
     let mut sim = Simulator::new(model, dynamics);
     let mut traj = Trajectory::default();
     let start = Instant::now();
     sim.run(cfg, &heel.q, &heel.u, &mut traj)?;
     let seconds = start.elapsed().as_secs_f64();
+    check_penetration(model, dynamics, &traj, allow_unphysical)?;
     let nq = model.nq();
     let nc = model.contact_points.len();
     let all: Vec<usize> = (0..nc).collect();
@@ -86,6 +149,7 @@ pub fn simulate_with<D: Dynamics>(
         traj,
         engine,
         seconds,
+        allow_unphysical,
     };
     for k in 0..out.traj.len() {
         let q = &out.traj.q[nq * k..nq * (k + 1)];
@@ -110,14 +174,15 @@ pub fn simulate_with<D: Dynamics>(
 
 /// Simulates with the model's engine ([`Engine::for_model`]: its generated code with this
 /// model's numbers, or the generic dynamics when no code was generated for a model of that
-/// name or that code does not fit the file's tree; [`Engine::note`] says why).
+/// name or that code does not fit the file's tree; [`Engine::note`] says why), held to
+/// [`PHYSICAL_PENETRATION_M`].
 pub fn simulate(
     model: &Model,
     heel: &HeelStrike,
     cfg: &RunConfig,
 ) -> Result<Simulation, SimulationError> {
     let engine = Engine::for_model(model);
-    simulate_with(&engine, model, heel, cfg, engine.kind())
+    simulate_with(&engine, model, heel, cfg, engine.kind(), false)
 }
 
 /// Model, heel-strike state and run configuration read from their files.
@@ -214,14 +279,18 @@ pub fn summary(model: &Model, o: &Simulation) -> String {
         .iter()
         .copied()
         .fold(f64::INFINITY, f64::min);
+    // No verdict below the limit: a run deeper than it has failed, unless allowed.
     let _ = writeln!(
         s,
         "  deepest contact     {:.1} mm below the floor{}",
         -deepest * 1000.0,
-        if deepest < -0.03 {
-            " (deeper than 30 mm: outside the contact model's range, the run is not physical; check the initial speeds)"
+        if o.allow_unphysical && deepest < -PHYSICAL_PENETRATION_M {
+            format!(
+                " (deeper than the {:.0} mm of a physical run: kept by --allow-unphysical)",
+                PHYSICAL_PENETRATION_M * 1e3
+            )
         } else {
-            ""
+            String::new()
         }
     );
     let st = o.stats();

@@ -255,6 +255,9 @@ pub struct Scenario<'a, D: Dynamics> {
     pub layout: Layout,
     /// Base configuration the parameters are written into.
     pub base: RunConfig,
+    /// `--allow-unphysical`: runs are held to the runtime's hard penetration limit only,
+    /// not to [`super::PHYSICAL_PENETRATION_M`].
+    pub allow_unphysical: bool,
 }
 
 impl<'a, D: Dynamics> Scenario<'a, D> {
@@ -264,6 +267,7 @@ impl<'a, D: Dynamics> Scenario<'a, D> {
             dynamics,
             layout: Layout::new(model),
             base,
+            allow_unphysical: false,
         }
     }
 
@@ -279,7 +283,9 @@ impl<'a, D: Dynamics> Scenario<'a, D> {
         cfg
     }
 
-    /// Simulates parameters `x` from (`q0`, `u0`) into `out`.
+    /// Simulates parameters `x` from (`q0`, `u0`) into `out`, held to
+    /// [`super::PHYSICAL_PENETRATION_M`] unless [`Scenario::allow_unphysical`]
+    /// ([`super::check_penetration`]: the rule of `stance simulate`).
     pub fn simulate(
         &self,
         sim: &mut Simulator<'_, D>,
@@ -289,10 +295,13 @@ impl<'a, D: Dynamics> Scenario<'a, D> {
         out: &mut Trajectory,
     ) -> Result<(), SimulationError> {
         match self.layout.model_with(self.model, x) {
-            None => sim.run(&self.config(x), q0, u0, out),
+            None => sim.run(&self.config(x), q0, u0, out)?,
             // The freed values change muscle and contact laws only, which the simulator
             // reads from its model; the engine's multibody dynamics stay valid.
-            Some(model) => Simulator::new(&model, self.dynamics).run(&self.config(x), q0, u0, out),
+            Some(model) => {
+                Simulator::new(&model, self.dynamics).run(&self.config(x), q0, u0, out)?
+            }
         }
+        super::check_penetration(self.model, self.dynamics, out, self.allow_unphysical)
     }
 }
