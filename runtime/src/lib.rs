@@ -6,9 +6,10 @@
 //!   [`wobbling`] (wobbling masses), each with the derivatives the Jacobian needs.
 //! - [`config`]: what a run is asked to do ([`config::RunConfig`]); [`rhs`]: the state
 //!   layout and right-hand side; [`simulate`]: runs, initial state, outputs.
-//! - [`integrate`]: the shared step loop and its two methods, [`integrate::dopri5`] and
-//!   [`integrate::rosenbrock`]; [`jacobian`]: the structured W-matrix solver of the
-//!   Rosenbrock-W method.
+//! - [`integrate`]: the shared step loop and its two schemes, [`integrate::dopri5`] and
+//!   [`integrate::rosenbrock`] (ROS34PW2); [`rhs_jacobian`]: the exact Jacobian of the
+//!   right-hand side and its W-matrix solver (the default method, [`config::Method`]);
+//!   [`jacobian`]: the structured W-matrix solver of the Rosenbrock-W method.
 //! - [`alloc_count`]: the counting allocator of the allocation-free tests.
 
 pub mod alloc_count;
