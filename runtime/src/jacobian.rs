@@ -65,7 +65,7 @@ use crate::config::RunConfig;
 use crate::contact::{
     contact_forces, element_friction_coefficient, friction_force_damping, vertical_force_damping,
 };
-use crate::integrate::rosenbrock::WSolver;
+use crate::integrate::rosenbrock::{JacobianAge, WSolver};
 use crate::kinematics::{link_placement, world_pose};
 use crate::linalg::{cholesky_in_place, cholesky_solve, dot};
 use crate::muscle::{
@@ -113,16 +113,11 @@ pub struct StiffSolver<'m, D: Dynamics> {
     /// Reciprocals of the Cholesky factor's diagonal.
     inv_pivot: Vec<f64>,
     h_gamma: f64,
-    /// The state the Jacobian was last computed at.
-    last_t: f64,
-    last_y: Vec<f64>,
-    valid: bool,
+    /// State length.
+    n: usize,
+    /// When the Jacobian is evaluated anew.
+    age: JacobianAge,
     jacobians: usize,
-    /// Steps prepared since the Jacobian was evaluated.
-    age: usize,
-    /// The state of the last `prepare`.
-    prepared_t: f64,
-    prepared_y: Vec<f64>,
     /// Steps (accepted states) one Jacobian serves: 1 evaluates it at every step's
     /// start state. A W-method keeps its order with any Jacobian, so reuse only risks
     /// stability when the contact set or friction band changed in between; a rejected
@@ -185,13 +180,9 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
             work: vec![0.0; nq],
             inv_pivot: vec![0.0; nq],
             h_gamma: f64::NAN,
-            last_t: f64::NAN,
-            last_y: vec![0.0; 2 * nq + 2 * nm],
-            valid: false,
+            n: 2 * nq + 2 * nm,
+            age: JacobianAge::new(2 * nq + 2 * nm),
             jacobians: 0,
-            age: 0,
-            prepared_t: f64::NAN,
-            prepared_y: vec![0.0; 2 * nq + 2 * nm],
             jacobian_reuse: JACOBIAN_REUSE,
             movers,
         }
@@ -209,7 +200,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
 
     /// The solver with the run configuration the right-hand side uses.
     pub fn bind<'s>(&'s mut self, cfg: &'s RunConfig) -> Bound<'s, 'm, D> {
-        self.valid = false;
+        self.age.reset();
         Bound { solver: self, cfg }
     }
 
@@ -281,10 +272,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
             let slope = contraction_velocity_derivative(m, muscle_length(m, q), act[i], lce[i]);
             dl[i] = if slope < 0.0 { slope } else { 0.0 };
         }
-        self.last_t = t;
-        self.last_y.copy_from_slice(y);
-        self.valid = true;
-        self.age = 0;
+        self.age.evaluated(t, y);
     }
 
     /// Adds sum Jv^T B Jv over the elements of contact group `g` to D (the weights of
@@ -443,7 +431,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
     /// for tests: `[[0, I, 0, 0], [0, -M^-1 D, 0, 0], [0, 0, diag, 0], [0, 0, 0, diag]]`.
     pub fn dense_jacobian(&self) -> Vec<f64> {
         let nq = self.nq;
-        let n = self.last_y.len();
+        let n = self.n;
         let mut j = vec![0.0; n * n];
         for i in 0..nq {
             j[i * n + nq + i] = 1.0;
@@ -486,20 +474,8 @@ pub struct Bound<'s, 'm, D: Dynamics> {
 impl<D: Dynamics> WSolver for Bound<'_, '_, D> {
     fn prepare(&mut self, t: f64, y: &[f64], h_gamma: f64) {
         let s = &mut *self.solver;
-        let current = s.valid && s.last_t == t && s.last_y == y;
-        if s.valid && s.prepared_t == t && s.prepared_y == y {
-            // A rejected attempt retried from the same state: a Jacobian from an earlier
-            // state may be what failed, so refresh it.
-            if !current {
-                s.update_jacobian(self.cfg, t, y);
-            }
-        } else {
-            s.age += 1;
-            if !current && (!s.valid || s.age >= s.jacobian_reuse.max(1)) {
-                s.update_jacobian(self.cfg, t, y);
-            }
-            s.prepared_t = t;
-            s.prepared_y.copy_from_slice(y);
+        if s.age.needs_update(t, y, s.jacobian_reuse) {
+            s.update_jacobian(self.cfg, t, y);
         }
         s.factorize(h_gamma);
     }

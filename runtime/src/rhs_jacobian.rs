@@ -61,7 +61,7 @@
 
 use crate::config::RunConfig;
 use crate::contact::element_friction_coefficient;
-use crate::integrate::rosenbrock::WSolver;
+use crate::integrate::rosenbrock::{JacobianAge, WSolver};
 use crate::kinematics::{link_placement, world_pose};
 use crate::linalg::{dot, lu_in_place, lu_solve};
 use crate::muscle::{
@@ -572,12 +572,8 @@ pub struct ExactSolver<'m, D: Dynamics> {
     e: Vec<f64>,
     work: Vec<f64>,
     h_gamma: f64,
-    valid: bool,
-    last_t: f64,
-    last_y: Vec<f64>,
-    prepared_t: f64,
-    prepared_y: Vec<f64>,
-    age: usize,
+    /// When the Jacobian is evaluated anew.
+    age: JacobianAge,
     /// Steps one Jacobian serves (1: at every step's start state); a rejected step
     /// always gets a fresh one. See [`EXACT_JACOBIAN_REUSE`].
     pub jacobian_reuse: usize,
@@ -597,12 +593,7 @@ impl<'m, D: Dynamics> ExactSolver<'m, D> {
             e: vec![0.0; s.nmuscle],
             work: vec![0.0; s.nq],
             h_gamma: f64::NAN,
-            valid: false,
-            last_t: f64::NAN,
-            last_y: vec![0.0; n],
-            prepared_t: f64::NAN,
-            prepared_y: vec![0.0; n],
-            age: 0,
+            age: JacobianAge::new(n),
             jacobian_reuse: EXACT_JACOBIAN_REUSE,
         }
     }
@@ -614,16 +605,8 @@ impl<'m, D: Dynamics> ExactSolver<'m, D> {
 
     /// The solver with the run configuration the right-hand side uses.
     pub fn bind<'s>(&'s mut self, cfg: &'s RunConfig) -> ExactBound<'s, 'm, D> {
-        self.valid = false;
+        self.age.reset();
         ExactBound { solver: self, cfg }
-    }
-
-    fn update(&mut self, cfg: &RunConfig, t: f64, y: &[f64]) {
-        self.jacobian.evaluate(cfg, t, y);
-        self.last_t = t;
-        self.last_y.copy_from_slice(y);
-        self.valid = true;
-        self.age = 0;
     }
 
     /// Builds and factorises `M (I/hg - hg J_uq - J_uu - hg J_uL E J_Lq)`
@@ -737,19 +720,9 @@ pub struct ExactBound<'s, 'm, D: Dynamics> {
 impl<D: Dynamics> WSolver for ExactBound<'_, '_, D> {
     fn prepare(&mut self, t: f64, y: &[f64], h_gamma: f64) {
         let s = &mut *self.solver;
-        let current = s.valid && s.last_t == t && s.last_y == y;
-        if s.valid && s.prepared_t == t && s.prepared_y == y {
-            // A rejected attempt retried from the same state: refresh a stale Jacobian.
-            if !current {
-                s.update(self.cfg, t, y);
-            }
-        } else {
-            s.age += 1;
-            if !current && (!s.valid || s.age >= s.jacobian_reuse.max(1)) {
-                s.update(self.cfg, t, y);
-            }
-            s.prepared_t = t;
-            s.prepared_y.copy_from_slice(y);
+        if s.age.needs_update(t, y, s.jacobian_reuse) {
+            s.jacobian.evaluate(self.cfg, t, y);
+            s.age.evaluated(t, y);
         }
         s.factorize(h_gamma);
     }

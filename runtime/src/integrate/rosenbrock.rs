@@ -50,6 +50,63 @@ pub trait WSolver {
     fn solve(&mut self, rhs: &mut [f64]);
 }
 
+/// When a [`WSolver`] evaluates its Jacobian anew: at the first attempt, once every
+/// `reuse` accepted states, and for an attempt retried from the same state after a
+/// rejection (a Jacobian from an earlier state may be what failed). No allocation after
+/// [`JacobianAge::new`].
+#[derive(Debug, Clone)]
+pub struct JacobianAge {
+    valid: bool,
+    /// The state the Jacobian was last evaluated at.
+    last_t: f64,
+    last_y: Vec<f64>,
+    /// The state of the last `prepare`.
+    prepared_t: f64,
+    prepared_y: Vec<f64>,
+    /// Accepted states prepared since the evaluation.
+    age: usize,
+}
+
+impl JacobianAge {
+    /// For states of length `n`.
+    pub fn new(n: usize) -> JacobianAge {
+        JacobianAge {
+            valid: false,
+            last_t: f64::NAN,
+            last_y: vec![0.0; n],
+            prepared_t: f64::NAN,
+            prepared_y: vec![0.0; n],
+            age: 0,
+        }
+    }
+
+    /// Forgets the Jacobian (a new run).
+    pub fn reset(&mut self) {
+        self.valid = false;
+    }
+
+    /// At a `prepare` from (t, y): whether the Jacobian must be evaluated there (then
+    /// call [`JacobianAge::evaluated`]).
+    pub fn needs_update(&mut self, t: f64, y: &[f64], reuse: usize) -> bool {
+        let current = self.valid && self.last_t == t && self.last_y == y;
+        if self.valid && self.prepared_t == t && self.prepared_y == y {
+            return !current;
+        }
+        self.age += 1;
+        self.prepared_t = t;
+        self.prepared_y.copy_from_slice(y);
+        !current && (!self.valid || self.age >= reuse.max(1))
+    }
+
+    /// The Jacobian was evaluated at (t, y).
+    pub fn evaluated(&mut self, t: f64, y: &[f64]) {
+        self.last_t = t;
+        self.last_y.copy_from_slice(y);
+        self.valid = true;
+        self.age = 0;
+    }
+}
+
 /// `J = 0`: the W-matrix is `1/h_gamma I` and the method is explicit (for tests and for
 /// non-stiff problems).
 #[derive(Debug, Clone, Copy, Default)]
