@@ -103,9 +103,11 @@ fn rebuild2(
 /// LTDL factors of M that the forward dynamics computes anyway. This is far cheaper than
 /// differentiating the forward-dynamics graph itself, which carries the derivative of M
 /// and of its factorisation through every column: for the reference model (nq = 18) that
-/// is 44,394 operations against 25,094 this way with the same scalar solve
+/// is 44,394 operations against 25,071 this way, both with scalar solves
 /// (`derivatives_of_the_reference_model_cost_less_through_inverse_dynamics` checks it),
-/// since RNEA's tangents only touch the links below and above the moved coordinate.
+/// since RNEA's tangents only touch the links below and above the moved coordinate. (The
+/// emitted code solves the columns with a dense vectorised solve instead, `rows_solve` of
+/// the emitter, which counts more operations but runs faster and compiles far faster.)
 pub struct System {
     /// Accelerations, n.
     pub qdd: Vec<Expr>,
