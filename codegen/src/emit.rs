@@ -814,8 +814,8 @@ fn trig_table(model: &Model) -> TokenStream {
 
 /// `rows_solve`: the LTDL solve of `forward_dynamics_derivatives` on all its columns.
 ///
-/// The columns are solved in groups of 4 (then 2, then 1): a group's entries of all NQ
-/// rows are loaded into registers, the solve runs on them as straight-line code over the
+/// The columns are solved in groups of 4 (the last one padded): a group's entries of all
+/// NQ rows are loaded into registers, the solve runs on them as straight-line code over the
 /// tree's pairs (the same operations for every lane, which the compiler turns into vector
 /// instructions), and they are stored back: about 3 instructions per pair and group, where
 /// a row at a time loads and stores every entry for every pair.
@@ -829,15 +829,6 @@ fn rows_helpers(model: &Model) -> TokenStream {
         2 * nnz * 2 * n + n * 2 * n,
         2 * nnz * 2 * n
     );
-    let mut groups = vec![];
-    let mut c0 = 0;
-    for w in [4usize, 2, 1] {
-        while n - c0 >= w {
-            groups.push(quote!((#c0, #w)));
-            c0 += w;
-        }
-    }
-    let ngroups = groups.len();
     // L^T back-substitution, tips to root (row k is final when its pairs are used), the
     // scaling, then L forward substitution, root to tips.
     let back = pairs
@@ -853,66 +844,57 @@ fn rows_helpers(model: &Model) -> TokenStream {
         /// (k, i): the entries L[k][i] of the LTDL factors of the mass matrix that the tree
         /// makes nonzero (i an ancestor of k), by k ascending.
         pub const LTDL_PAIRS: [(usize, usize); #nnz] = [#(#pair_tokens),*];
-        /// (first column, width) of the column groups of [`rows_solve`].
-        const LANE_GROUPS: [(usize, usize); #ngroups] = [#(#groups),*];
         #[doc = #doc]
         #[doc = ""]
-        #[doc = " With AVX2 where the processor has it (4 lanes instead of SSE2's 2): the same operations without fused multiply-adds, so the same results bit for bit."]
+        #[doc = " With AVX2 where the processor has it (4 lanes in one register instead of SSE2's two): the same operations without fused multiply-adds, so the same results bit for bit."]
         #[inline(never)]
         #[allow(unused_variables)]
         fn rows_solve(a: &mut [f64; NQ * NQ], b: &mut [f64; NQ * NQ], l: &[f64; #nnz], d: &[f64; NQ]) {
             #[cfg(target_arch = "x86_64")]
-            let avx2 = std::arch::is_x86_feature_detected!("avx2");
-            #[cfg(not(target_arch = "x86_64"))]
-            let avx2 = false;
-            for m in [a, b] {
-                for &(c0, w) in &LANE_GROUPS {
-                    match w {
-                        4 => lanes_dispatch::<4>(m, c0, l, d, avx2),
-                        2 => lanes_dispatch::<2>(m, c0, l, d, avx2),
-                        _ => lanes_dispatch::<1>(m, c0, l, d, avx2),
-                    }
+            {
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the processor has AVX2, checked just above.
+                    return unsafe { rows_solve_avx2(a, b, l, d) };
                 }
             }
-        }
-        #[inline(always)]
-        #[allow(unused_variables)]
-        fn lanes_dispatch<const W: usize>(m: &mut [f64; NQ * NQ], c0: usize, l: &[f64; #nnz], d: &[f64; NQ], avx2: bool) {
-            #[cfg(target_arch = "x86_64")]
-            if avx2 {
-                // SAFETY: the processor has AVX2 (`rows_solve` checked).
-                return unsafe { lanes_avx2::<W>(m, c0, l, d) };
-            }
-            let _ = avx2;
-            lanes::<W>(m, c0, l, d)
+            rows_solve_body(a, b, l, d)
         }
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
         #[allow(unused_variables)]
-        unsafe fn lanes_avx2<const W: usize>(m: &mut [f64; NQ * NQ], c0: usize, l: &[f64; #nnz], d: &[f64; NQ]) {
-            lanes::<W>(m, c0, l, d)
+        unsafe fn rows_solve_avx2(a: &mut [f64; NQ * NQ], b: &mut [f64; NQ * NQ], l: &[f64; #nnz], d: &[f64; NQ]) {
+            rows_solve_body(a, b, l, d)
         }
-        /// Columns `c0..c0 + W` of `m`, solved in registers.
+        /// Both matrices, 4 columns at a time; one copy of the solve, so that it compiles
+        /// once per instruction set.
         #[inline(always)]
         #[allow(unused_variables)]
-        fn lanes<const W: usize>(m: &mut [f64; NQ * NQ], c0: usize, l: &[f64; #nnz], d: &[f64; NQ]) {
-            let mut x: [[f64; W]; NQ] =
-                std::array::from_fn(|i| m[i * NQ + c0..i * NQ + c0 + W].try_into().unwrap());
-            #(#back)*
-            for (row, &d) in x.iter_mut().zip(d) {
-                for v in row {
-                    *v *= d;
+        fn rows_solve_body(a: &mut [f64; NQ * NQ], b: &mut [f64; NQ * NQ], l: &[f64; #nnz], d: &[f64; NQ]) {
+            let groups = NQ.div_ceil(4);
+            for g in 0..2 * groups {
+                let (m, c0) = if g < groups { (&mut *a, 4 * g) } else { (&mut *b, 4 * (g - groups)) };
+                let w = (NQ - c0).min(4);
+                // Columns c0..c0 + w of every row, padded with zeros to 4 lanes.
+                let mut x = [[0.0f64; 4]; NQ];
+                for (i, row) in x.iter_mut().enumerate() {
+                    row[..w].copy_from_slice(&m[i * NQ + c0..i * NQ + c0 + w]);
                 }
-            }
-            #(#forward)*
-            for (i, row) in x.iter().enumerate() {
-                m[i * NQ + c0..i * NQ + c0 + W].copy_from_slice(row);
+                #(#back)*
+                for (row, &d) in x.iter_mut().zip(d) {
+                    for v in row {
+                        *v *= d;
+                    }
+                }
+                #(#forward)*
+                for (i, row) in x.iter().enumerate() {
+                    m[i * NQ + c0..i * NQ + c0 + w].copy_from_slice(&row[..w]);
+                }
             }
         }
         /// Lanes of row `to` less `f` times those of row `from`.
         #[inline(always)]
         #[allow(dead_code)]
-        fn lanes_sub<const W: usize>(x: &mut [[f64; W]; NQ], to: usize, from: usize, f: f64) {
+        fn lanes_sub(x: &mut [[f64; 4]; NQ], to: usize, from: usize, f: f64) {
             let src = x[from];
             for (v, s) in x[to].iter_mut().zip(src) {
                 *v -= f * s;
