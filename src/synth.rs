@@ -109,7 +109,7 @@ pub fn run(out: &Path, trials: usize, seed: u64) -> crate::Result<()> {
             }
         }
         sim.run(&cfg, &q0, &u0, &mut traj)
-            .and_then(|()| crate::simulation::check_penetration(&model, &Folded, &traj, false))
+            .and_then(|()| crate::simulation::check_penetration(&model, &traj, false))
             .map_err(|e| format!("synthetic trial {}: {e}", k + 1))?;
         let start = sim.state()[..model.nq()].to_vec();
         let name = format!("trial{:02}", k + 1);

@@ -185,6 +185,9 @@ pub struct Trajectory {
     pub muscle_force: Vec<f64>,
     /// 3 per contact point per sample, world frame, N.
     pub contact_force: Vec<f64>,
+    /// Per sample: the lowest contact point (its index in `Model::contact_points`) and
+    /// its height, m (negative: below the floor; infinite without contact points).
+    pub lowest_contact: Vec<(usize, f64)>,
     pub stats: Stats,
 }
 
@@ -210,6 +213,7 @@ impl Trajectory {
         ] {
             v.clear();
         }
+        self.lowest_contact.clear();
     }
 }
 
@@ -382,6 +386,7 @@ impl<'m, D: Dynamics> Simulator<'m, D> {
                     (0, f64::INFINITY),
                     |b, (i, p)| if p[2] < b.1 { (i, p[2]) } else { b },
                 );
+        out.lowest_contact.push((point, lowest));
         if lowest < -MAX_PENETRATION_M {
             return Err(SimulationError::Implausible {
                 t,

@@ -42,41 +42,32 @@ pub const PHYSICAL_PENETRATION_M: f64 = 0.10;
 
 /// Fails a finished run (`traj`) whose contact points went deeper below the floor than
 /// [`PHYSICAL_PENETRATION_M`], at its first output sample past it; with `allow_unphysical`
-/// every run passes (the runtime has checked its hard limit). Positions come from
-/// `dynamics` at each stored sample, as the runtime computes them.
-pub fn check_penetration<D: Dynamics>(
+/// every run passes (the runtime has checked its hard limit). The depths are those the
+/// runtime recorded per sample ([`Trajectory::lowest_contact`]).
+pub fn check_penetration(
     model: &Model,
-    dynamics: &D,
     traj: &Trajectory,
     allow_unphysical: bool,
 ) -> Result<(), SimulationError> {
-    let (nq, nc) = (model.nq(), model.contact_points.len());
-    if allow_unphysical || nc == 0 {
+    if allow_unphysical || model.contact_points.is_empty() {
         return Ok(());
     }
-    let mut ws = dynamics.workspace();
-    let (mut pos, mut vel) = (vec![0.0; 3 * nc], vec![0.0; 3 * nc]);
-    for k in 0..traj.len() {
-        let q = &traj.q[nq * k..nq * (k + 1)];
-        let u = &traj.u[nq * k..nq * (k + 1)];
-        dynamics.contact_points(&mut ws, q, u, &mut pos, &mut vel);
-        let (point, lowest) = pos
-            .chunks(3)
-            .enumerate()
-            .fold(
-                (0, f64::INFINITY),
-                |b, (i, p)| if p[2] < b.1 { (i, p[2]) } else { b },
-            );
-        if lowest < -PHYSICAL_PENETRATION_M {
-            return Err(SimulationError::Unphysical {
+    let past = traj
+        .lowest_contact
+        .iter()
+        .position(|&(_, z)| z < -PHYSICAL_PENETRATION_M);
+    match past {
+        Some(k) => {
+            let (point, z) = traj.lowest_contact[k];
+            Err(SimulationError::Unphysical {
                 t: traj.time[k],
                 point: model.contact_points[point].name.clone(),
-                depth_m: -lowest,
+                depth_m: -z,
                 limit_m: PHYSICAL_PENETRATION_M,
-            });
+            })
         }
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// The name of an enum variant from its `Debug` text (`StepLimit { .. }` -> `StepLimit`).
@@ -136,7 +127,7 @@ pub fn simulate_with<D: Dynamics>(
     let start = Instant::now();
     sim.run(cfg, &heel.q, &heel.u, &mut traj)?;
     let seconds = start.elapsed().as_secs_f64();
-    check_penetration(model, dynamics, &traj, allow_unphysical)?;
+    check_penetration(model, &traj, allow_unphysical)?;
     let nq = model.nq();
     let nc = model.contact_points.len();
     let all: Vec<usize> = (0..nc).collect();

@@ -302,6 +302,6 @@ impl<'a, D: Dynamics> Scenario<'a, D> {
                 Simulator::new(&model, self.dynamics).run(&self.config(x), q0, u0, out)?
             }
         }
-        super::check_penetration(self.model, self.dynamics, out, self.allow_unphysical)
+        super::check_penetration(self.model, out, self.allow_unphysical)
     }
 }
