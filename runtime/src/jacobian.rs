@@ -66,7 +66,7 @@ use crate::contact::{
     contact_forces, element_friction_coefficient, friction_force_damping, vertical_force_damping,
 };
 use crate::integrate::rosenbrock::{JacobianAge, WSolver};
-use crate::kinematics::{link_placement, world_pose};
+use crate::kinematics::{chain_poses, contact_chains};
 use crate::linalg::{cholesky_in_place, cholesky_solve, dot};
 use crate::muscle::{
     activation_rate_derivative, contraction_velocity_derivative, muscle_length, MuscleConstants,
@@ -146,16 +146,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
             }
         }
         let movers: Vec<usize> = (0..nq).filter(|&k| moves[k]).collect();
-        let chains: Vec<Vec<usize>> = model
-            .contacts
-            .iter()
-            .map(|g| {
-                let mut chain: Vec<usize> =
-                    model.ancestors(model.segments[g.segment].link).collect();
-                chain.reverse();
-                chain
-            })
-            .collect();
+        let chains = contact_chains(model);
         let longest = chains.iter().map(Vec::len).max().unwrap_or(0);
         let nc = s.ncontact;
         StiffSolver {
@@ -339,16 +330,7 @@ impl<'m, D: Dynamics> StiffSolver<'m, D> {
     fn segment_kinematics(&mut self, g: usize, q: &[f64]) {
         let links = &self.model.links;
         let chain = &self.chains[g];
-        for (n, &l) in chain.iter().enumerate() {
-            let (rel, origin) = link_placement(&links[l], q);
-            let (rot, pos) = if n == 0 {
-                (rel, origin)
-            } else {
-                world_pose(&self.link_rot[n - 1], &self.link_pos[n - 1], &rel, &origin)
-            };
-            self.link_rot[n] = rot;
-            self.link_pos[n] = pos;
-        }
+        chain_poses(links, chain, q, &mut self.link_rot, &mut self.link_pos);
         let o = self.link_pos[chain.len() - 1];
         self.columns.clear();
         for (n, &l) in chain.iter().enumerate() {

@@ -37,3 +37,37 @@ pub(crate) fn world_pose(
 ) -> (Matrix3<f64>, Vector3<f64>) {
     (parent_rot * rel, parent_pos + parent_rot * origin)
 }
+
+/// Per contact group of `model`: the links from the root to its segment's link.
+pub(crate) fn contact_chains(model: &stance_model::Model) -> Vec<Vec<usize>> {
+    model
+        .contacts
+        .iter()
+        .map(|g| {
+            let mut chain: Vec<usize> = model.ancestors(model.segments[g.segment].link).collect();
+            chain.reverse();
+            chain
+        })
+        .collect()
+}
+
+/// World rotation and origin of every link of `chain` (root first) at `q`, into the first
+/// `chain.len()` entries of `rot` and `pos`.
+pub(crate) fn chain_poses(
+    links: &[Link],
+    chain: &[usize],
+    q: &[f64],
+    rot: &mut [Matrix3<f64>],
+    pos: &mut [Vector3<f64>],
+) {
+    for (n, &l) in chain.iter().enumerate() {
+        let (rel, origin) = link_placement(&links[l], q);
+        let (r, p) = if n == 0 {
+            (rel, origin)
+        } else {
+            world_pose(&rot[n - 1], &pos[n - 1], &rel, &origin)
+        };
+        rot[n] = r;
+        pos[n] = p;
+    }
+}
