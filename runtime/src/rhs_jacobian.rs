@@ -60,9 +60,11 @@
 //! are `x_u,k / hg = r_u,k`.
 
 use crate::config::RunConfig;
-use crate::contact::element_friction_coefficient;
+use crate::contact::{
+    element_friction_coefficient, friction_force_damping, vertical_force_damping,
+};
 use crate::integrate::rosenbrock::{JacobianAge, WSolver};
-use crate::kinematics::{link_placement, world_pose};
+use crate::kinematics::{chain_poses, contact_chains};
 use crate::linalg::{dot, lu_in_place, lu_solve};
 use crate::muscle::{
     activation_rate_derivative, contraction_velocity, muscle_length, MuscleConstants,
@@ -117,16 +119,7 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
     pub fn new(model: &'m Model, dynamics: &'m D) -> RhsJacobian<'m, D> {
         let s = model.sizes();
         let (nq, nm) = (s.nq, s.nmuscle);
-        let chains: Vec<Vec<usize>> = model
-            .contacts
-            .iter()
-            .map(|g| {
-                let mut chain: Vec<usize> =
-                    model.ancestors(model.segments[g.segment].link).collect();
-                chain.reverse();
-                chain
-            })
-            .collect();
+        let chains = contact_chains(model);
         let longest = chains.iter().map(Vec::len).max().unwrap_or(0);
         RhsJacobian {
             model,
@@ -242,16 +235,7 @@ impl<'m, D: Dynamics> RhsJacobian<'m, D> {
     fn chain_kinematics(&mut self, g: usize, q: &[f64], u: &[f64]) -> Vector6<f64> {
         let links = &self.model.links;
         let chain = &self.chains[g];
-        for (n, &l) in chain.iter().enumerate() {
-            let (rel, origin) = link_placement(&links[l], q);
-            let (rot, pos) = if n == 0 {
-                (rel, origin)
-            } else {
-                world_pose(&self.link_rot[n - 1], &self.link_pos[n - 1], &rel, &origin)
-            };
-            self.link_rot[n] = rot;
-            self.link_pos[n] = pos;
-        }
+        chain_poses(links, chain, q, &mut self.link_rot, &mut self.link_pos);
         self.columns.clear();
         let mut v = Vector6::zeros();
         for (n, &l) in chain.iter().enumerate() {
@@ -499,9 +483,12 @@ pub fn element_derivatives(
     if z >= 0.0 || z.is_nan() {
         return ElementDerivatives { a, b, coupling };
     }
-    // F_z = -k z + b z v_z while positive.
+    // F_z = -k z + b z v_z while positive; its damping is the law's own derivative.
     let (dfz_dz, dfz_dvz) = if fz > 0.0 {
-        (-group.stiffness + group.damping * vz, group.damping * z)
+        (
+            -group.stiffness + group.damping * vz,
+            -vertical_force_damping(group.stiffness, group.damping, z, vz),
+        )
     } else {
         (0.0, 0.0)
     };
@@ -523,11 +510,13 @@ pub fn element_derivatives(
     let (vx, vy) = (vel[0], vel[1]);
     // dF_h/d limit per horizontal axis, and the viscous part.
     let mut dh_dlimit = [0.0; 2];
+    // The viscous band's damping per axis, from the law (zero where it saturates).
+    let band = friction_force_damping(group.friction_mode, bf, limit, vx, vy);
     match group.friction_mode {
         FrictionMode::PerAxis => {
             for (axis, v) in [vx, vy].into_iter().enumerate() {
-                if limit > 0.0 && bf * v.abs() <= limit {
-                    b[(axis, axis)] = -bf;
+                if band[axis] > 0.0 {
+                    b[(axis, axis)] = -band[axis];
                 } else if bf * v > limit {
                     dh_dlimit[axis] = -1.0;
                 } else if bf * v < -limit {
@@ -537,12 +526,10 @@ pub fn element_derivatives(
         }
         FrictionMode::Vector => {
             let speed = vx.hypot(vy);
-            if bf * speed <= limit {
-                if limit > 0.0 {
-                    b[(0, 0)] = -bf;
-                    b[(1, 1)] = -bf;
-                }
-            } else {
+            if band[0] > 0.0 {
+                b[(0, 0)] = -band[0];
+                b[(1, 1)] = -band[1];
+            } else if bf * speed > limit {
                 let (ex, ey) = (vx / speed, vy / speed);
                 let s = limit / speed;
                 b[(0, 0)] = -s * (1.0 - ex * ex);
